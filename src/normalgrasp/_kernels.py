@@ -1,0 +1,212 @@
+"""Compiled inner loops (numba). Imported only by the stages that run them, so that
+``import normalgrasp`` stays light. Each kernel has a plain-numpy twin in
+:mod:`normalgrasp.reference` that the tests compare it with."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numba
+from numba import njit, prange
+
+numba.config.THREADING_LAYER = "workqueue"  # always present; TBB here is too old and warns
+
+
+@njit(cache=True, inline="always")
+def point_score(normal_dot_finger):
+    """Thesis eq. 3.2-3.5 for unit normals: phi(n + n_g) / phi(0) = exp(-|n + n_g|^2 / 2)
+    = exp(-(1 + n . n_g))."""
+    return math.exp(-(1.0 + normal_dot_finger))
+
+
+@njit(cache=True)
+def farthest_point_indices(points, k, first):
+    """Exact farthest-point sampling: ``k`` row indices of ``points (n, 3)``, starting at ``first``."""
+    n = points.shape[0]
+    out = np.empty(k, dtype=np.int64)
+    dist = np.full(n, np.inf)
+    current = first
+    for i in range(k):
+        out[i] = current
+        px, py, pz = points[current, 0], points[current, 1], points[current, 2]
+        best, best_d = 0, -1.0
+        for j in range(n):
+            dx, dy, dz = points[j, 0] - px, points[j, 1] - py, points[j, 2] - pz
+            d = dx * dx + dy * dy + dz * dz
+            if d < dist[j]:
+                dist[j] = d
+            if dist[j] > best_d:
+                best_d = dist[j]
+                best = j
+        current = best
+    return out
+
+
+@njit(cache=True, inline="always")
+def _cell_range(lo, hi, origin, cell, dims, d):
+    a = int(math.floor((lo - origin[d]) / cell))
+    b = int(math.floor((hi - origin[d]) / cell))
+    return max(a, 0), min(b, dims[d] - 1)
+
+
+@njit(parallel=True, cache=True)
+def close_fingers(points, normals, origin, cell, dims, start, order,
+                  samples, xaxes, uaxes, vaxes, n_rot, widths,
+                  half_y, half_z, margin, depth, min_width, max_width, min_points,
+                  status, s_min, s_max, score, n_left, n_right):
+    """Close the fingers of every candidate (sample i, rotation j, nominal width k).
+
+    For sample i the closing axis is ``xaxes[i]`` and the left pad touches ``samples[i]``.
+    Rotation j turns the pad footprint about x by ``2 pi j / n_rot`` from ``(uaxes, vaxes)``.
+    The points in the footprint with ``-margin <= s <= widths[k]`` (s along x from the sample)
+    are what the fingers close on: the left contact is the smallest s, the right the largest.
+    status: 0 grasp, 1 nothing between the fingers, 2 same contacts as a narrower width,
+    3 narrower than min_width, 4 wider than max_width, 5 too few contact points.
+    """
+    m = samples.shape[0]
+    k_count = widths.shape[0]
+    w_max = widths[k_count - 1]
+    r2 = half_y * half_y + half_z * half_z
+    r = math.sqrt(r2)
+    for i in prange(m):
+        p = samples[i]
+        x = xaxes[i]
+        u = uaxes[i]
+        v = vaxes[i]
+        ranges = np.empty((3, 2), dtype=np.int64)
+        for d in range(3):
+            a = p[d] - margin * x[d]
+            b = p[d] + w_max * x[d]
+            ranges[d, 0], ranges[d, 1] = _cell_range(min(a, b) - r, max(a, b) + r, origin, cell, dims, d)
+        total = 0
+        for ci in range(ranges[0, 0], ranges[0, 1] + 1):
+            for cj in range(ranges[1, 0], ranges[1, 1] + 1):
+                base = (ci * dims[1] + cj) * dims[2]
+                total += start[base + ranges[2, 1] + 1] - start[base + ranges[2, 0]]
+        ss = np.empty(total)
+        aa = np.empty(total)
+        bb = np.empty(total)
+        nx = np.empty(total)
+        n = 0
+        for ci in range(ranges[0, 0], ranges[0, 1] + 1):
+            for cj in range(ranges[1, 0], ranges[1, 1] + 1):
+                base = (ci * dims[1] + cj) * dims[2]
+                for t in range(start[base + ranges[2, 0]], start[base + ranges[2, 1] + 1]):
+                    q = order[t]
+                    dx = points[q, 0] - p[0]
+                    dy = points[q, 1] - p[1]
+                    dz = points[q, 2] - p[2]
+                    s = dx * x[0] + dy * x[1] + dz * x[2]
+                    if s < -margin or s > w_max:
+                        continue
+                    a = dx * u[0] + dy * u[1] + dz * u[2]
+                    b = dx * v[0] + dy * v[1] + dz * v[2]
+                    if a * a + b * b > r2:
+                        continue
+                    ss[n] = s
+                    aa[n] = a
+                    bb[n] = b
+                    nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
+                    n += 1
+        srt = np.argsort(ss[:n], kind="mergesort")
+        fs = np.empty(n)
+        fnx = np.empty(n)
+        for j in range(n_rot):
+            theta = 2.0 * math.pi * j / n_rot
+            c = math.cos(theta)
+            sn = math.sin(theta)
+            nf = 0
+            for t in range(n):
+                q = srt[t]
+                yy = aa[q] * c + bb[q] * sn
+                zz = -aa[q] * sn + bb[q] * c
+                if abs(yy) <= half_y and abs(zz) <= half_z:
+                    fs[nf] = ss[q]
+                    fnx[nf] = nx[q]
+                    nf += 1
+            if nf == 0:
+                for k in range(k_count):
+                    status[i, j, k] = 1
+                continue
+            low = fs[0]
+            nl = 0
+            sum_l = 0.0
+            while nl < nf and fs[nl] <= low + depth:
+                sum_l += point_score(fnx[nl])  # left pad normal is +x
+                nl += 1
+            prev = -1e300
+            hi = 0
+            for k in range(k_count):
+                while hi < nf and fs[hi] <= widths[k]:
+                    hi += 1
+                if hi == 0:
+                    status[i, j, k] = 1
+                    continue
+                high = fs[hi - 1]
+                s_min[i, j, k] = low
+                s_max[i, j, k] = high
+                if high == prev:
+                    status[i, j, k] = 2
+                    continue
+                prev = high
+                width = high - low
+                if width < min_width:
+                    status[i, j, k] = 3
+                    continue
+                if width > max_width:
+                    status[i, j, k] = 4
+                    continue
+                lo = hi - 1
+                sum_r = 0.0
+                while lo >= 0 and fs[lo] >= high - depth:
+                    sum_r += point_score(-fnx[lo])  # right pad normal is -x
+                    lo -= 1
+                nr = hi - 1 - lo
+                n_left[i, j, k] = nl
+                n_right[i, j, k] = nr
+                if nl < min_points or nr < min_points:
+                    status[i, j, k] = 5
+                    continue
+                status[i, j, k] = 0
+                score[i, j, k] = (sum_l + sum_r) / (nl + nr)
+
+
+@njit(parallel=True, cache=True)
+def count_in_boxes(points, origin, cell, dims, start, order, rotations, centres, halves, limit, counts):
+    """Count points inside oriented boxes, per candidate; stop counting past ``limit``.
+
+    rotations : (n, 3, 3) box axes (gripper2world rotation); centres, halves : (n, b, 3).
+    A box with a non-positive half extent is skipped.
+    """
+    n = rotations.shape[0]
+    for i in prange(n):
+        R = rotations[i]
+        total = 0
+        for b in range(centres.shape[1]):
+            c = centres[i, b]
+            h = halves[i, b]
+            if h[0] <= 0.0 or h[1] <= 0.0 or h[2] <= 0.0:
+                continue
+            ranges = np.empty((3, 2), dtype=np.int64)
+            for d in range(3):
+                e = abs(R[d, 0]) * h[0] + abs(R[d, 1]) * h[1] + abs(R[d, 2]) * h[2]
+                ranges[d, 0], ranges[d, 1] = _cell_range(c[d] - e, c[d] + e, origin, cell, dims, d)
+            for ci in range(ranges[0, 0], ranges[0, 1] + 1):
+                if total > limit:
+                    break
+                for cj in range(ranges[1, 0], ranges[1, 1] + 1):
+                    base = (ci * dims[1] + cj) * dims[2]
+                    for t in range(start[base + ranges[2, 0]], start[base + ranges[2, 1] + 1]):
+                        q = order[t]
+                        dx = points[q, 0] - c[0]
+                        dy = points[q, 1] - c[1]
+                        dz = points[q, 2] - c[2]
+                        if abs(dx * R[0, 0] + dy * R[1, 0] + dz * R[2, 0]) > h[0]:
+                            continue
+                        if abs(dx * R[0, 1] + dy * R[1, 1] + dz * R[2, 1]) > h[1]:
+                            continue
+                        if abs(dx * R[0, 2] + dy * R[1, 2] + dz * R[2, 2]) > h[2]:
+                            continue
+                        total += 1
+        counts[i] = total

@@ -1,0 +1,97 @@
+"""Stage 6b, the collision constraint (thesis step 7, X intersect B = empty).
+
+A candidate is rejected when more than ``max_points`` cloud points lie inside
+
+* the palm, extended back along the approach axis by ``approach_distance`` (the hand comes
+  in from there),
+* either finger, swept from its open position (opening = contact width + clearance) in to
+  its contact (so nothing stands between a finger and its contact, above or beside the pad),
+
+or when any of those boxes dips below the table plane plus ``plane_clearance``: the table's
+points were removed, so the plane stands in for them (the thesis's plate grasps that went
+through the table, its Figure 4.9).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+BOXES = ("palm", "finger_left", "finger_right")
+
+
+@dataclass(frozen=True)
+class CollisionParams:
+    """max_points : points tolerated inside the hand (thesis: 3).
+    approach_distance : how far behind the palm the approach path is kept clear, m.
+    plane_clearance : how far above the table plane every box must stay, m.
+    contact_tolerance : a point closer than this (m) to a pad's contact, along the closing axis,
+    is a contact, not an obstacle.
+    exhaustive : check every candidate (True), or only as many, best first, as ranking needs."""
+
+    max_points: int = 3
+    approach_distance: float = 0.10
+    plane_clearance: float = 0.005
+    contact_tolerance: float = 0.002
+    exhaustive: bool = False
+
+    def __post_init__(self):
+        from .errors import ConfigError
+
+        if self.max_points < 0:
+            raise ConfigError(f"collision.max_points must be >= 0, got {self.max_points}")
+        for name in ("approach_distance", "contact_tolerance"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"collision.{name} must be >= 0 m, got {getattr(self, name)}")
+
+
+def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams):
+    """Centres and half sizes ``(n, 3, 3)`` of the palm and the two swept fingers, gripper frame."""
+    n = len(widths)
+    t, ph = gripper.finger_thickness, gripper.pad_height
+    palm = np.asarray(gripper.palm_size)
+    front = gripper.palm_front_z
+    centres = np.zeros((n, 3, 3))
+    halves = np.zeros((n, 3, 3))
+    palm_depth = palm[2] + params.approach_distance
+    centres[:, 0] = [0.0, 0.0, front - 0.5 * palm_depth]
+    halves[:, 0] = [0.5 * palm[0], 0.5 * palm[1], 0.5 * palm_depth]
+    outer = 0.5 * openings + t
+    inner = 0.5 * widths + params.contact_tolerance
+    finger_x = 0.5 * (outer + inner)
+    finger_half = np.stack([0.5 * (outer - inner),
+                            np.full(n, 0.5 * max(gripper.finger_depth, gripper.pad_width)),
+                            np.full(n, 0.5 * (0.5 * ph - front))], axis=1)
+    finger_z = 0.5 * (0.5 * ph + front)
+    centres[:, 1] = np.stack([-finger_x, np.zeros(n), np.full(n, finger_z)], axis=1)
+    centres[:, 2] = np.stack([finger_x, np.zeros(n), np.full(n, finger_z)], axis=1)
+    halves[:, 1] = finger_half
+    halves[:, 2] = finger_half
+    return centres, halves
+
+
+def boxes_world(grasps2world: np.ndarray, centres: np.ndarray):
+    """Box centres in the world frame, ``(n, b, 3)``."""
+    return np.einsum("nij,nbj->nbi", grasps2world[:, :3, :3], centres) + grasps2world[:, None, :3, 3]
+
+
+def above_plane(grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, plane, clearance: float) -> np.ndarray:
+    """True where every box's lowest corner is at least ``clearance`` above ``plane``."""
+    if plane is None:
+        return np.ones(len(grasps2world), dtype=bool)
+    normal_local = np.einsum("nij,i->nj", grasps2world[:, :3, :3], plane.normal)  # plane normal in each gripper frame
+    centre_height = plane.height(boxes_world(grasps2world, centres).reshape(-1, 3)).reshape(centres.shape[:2])
+    lowest = centre_height - np.einsum("nj,nbj->nb", np.abs(normal_local), halves)
+    return np.all(lowest >= clearance, axis=1)
+
+
+def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, limit: int) -> np.ndarray:
+    """Points inside the hand boxes per candidate (exact up to ``limit + 1``)."""
+    from ._kernels import count_in_boxes
+
+    counts = np.zeros(len(grasps2world), dtype=np.int64)
+    if len(grasps2world):
+        count_in_boxes(points_world, *grid.arrays(), np.ascontiguousarray(grasps2world[:, :3, :3]),
+                       np.ascontiguousarray(boxes_world(grasps2world, centres)), np.ascontiguousarray(halves), int(limit), counts)
+    return counts

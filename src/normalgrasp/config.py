@@ -1,0 +1,114 @@
+"""The detector configuration: one frozen dataclass per stage, nested in :class:`DetectorConfig`.
+
+Defaults are written once, in the stage modules' dataclasses. A TOML file has one table per
+stage (``[preprocess]``, ``[normals]``, ``[sampling]``, ``[contacts]``, ``[collision]``,
+``[ranking]``) and an optional ``[gripper]`` table; unknown keys are refused by name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .collision import CollisionParams
+from .contacts import ContactParams
+from .errors import ConfigError
+from .gripper import GripperGeometry, load_gripper
+from .normals import NormalParams
+from .preprocess import PreprocessParams
+from .ranking import RankingParams
+from .sampling import SamplingParams
+
+STAGES = {
+    "preprocess": PreprocessParams,
+    "normals": NormalParams,
+    "sampling": SamplingParams,
+    "contacts": ContactParams,
+    "collision": CollisionParams,
+    "ranking": RankingParams,
+}
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Everything :func:`normalgrasp.detect` needs besides the cloud."""
+
+    gripper: GripperGeometry = field(default_factory=GripperGeometry)
+    preprocess: PreprocessParams = field(default_factory=PreprocessParams)
+    normals: NormalParams = field(default_factory=NormalParams)
+    sampling: SamplingParams = field(default_factory=SamplingParams)
+    contacts: ContactParams = field(default_factory=ContactParams)
+    collision: CollisionParams = field(default_factory=CollisionParams)
+    ranking: RankingParams = field(default_factory=RankingParams)
+    seed: int = 0
+
+    def replace(self, **stages) -> "DetectorConfig":
+        """A copy with whole stages or stage fields replaced: ``replace(ranking={'top_k': 5})``."""
+        updates = {}
+        for name, value in stages.items():
+            if isinstance(value, dict):
+                current = getattr(self, name)
+                try:
+                    value = dataclasses.replace(current, **value)
+                except TypeError as exc:
+                    raise ConfigError(f"[{name}]: {exc}") from None
+            updates[name] = value
+        return dataclasses.replace(self, **updates)
+
+    def to_dict(self) -> dict:
+        out = {name: _plain(dataclasses.asdict(getattr(self, name))) for name in STAGES}
+        out["gripper"] = self.gripper.to_dict()
+        out["seed"] = self.seed
+        return out
+
+
+def _plain(d: dict) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+def parse_toml(text: str, source: str) -> dict:
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML ({exc})") from None
+
+
+def load_config(path: "str | Path | None" = None, gripper=None, **overrides) -> DetectorConfig:
+    """Read a TOML configuration file (or none) and apply a gripper and per-stage overrides."""
+    config = DetectorConfig()
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"config file '{path}' not found")
+        data = parse_toml(path.read_text(), str(path))
+        unknown = sorted(set(data) - set(STAGES) - {"gripper", "seed"})
+        if unknown:
+            raise ConfigError(f"{path}: unknown section '{unknown[0]}' (known: {', '.join(sorted(STAGES))}, gripper, seed)")
+        for name, values in data.items():
+            if name == "seed":
+                config = dataclasses.replace(config, seed=int(values))
+            elif name == "gripper":
+                from .gripper import gripper_from_toml  # noqa: F401  (same validation path)
+
+                known = {f.name for f in dataclasses.fields(GripperGeometry)}
+                bad = sorted(set(values) - known)
+                if bad:
+                    raise ConfigError(f"{path}: unknown gripper field '{bad[0]}'")
+                config = dataclasses.replace(config, gripper=GripperGeometry(**values))
+            else:
+                known = {f.name for f in dataclasses.fields(STAGES[name])}
+                bad = sorted(set(values) - known)
+                if bad:
+                    raise ConfigError(f"{path}: unknown key '{bad[0]}' in [{name}] (known: {', '.join(sorted(known))})")
+                config = config.replace(**{name: values})
+    if gripper is not None:
+        config = dataclasses.replace(config, gripper=load_gripper(gripper))
+    seed = overrides.pop("seed", None)
+    if seed is not None:
+        config = dataclasses.replace(config, seed=int(seed))
+    return config.replace(**overrides) if overrides else config

@@ -1,0 +1,142 @@
+"""Stage 6a, closing the fingers: contacts, width at contact and grasp centre.
+
+For each candidate (sample, rotation, nominal width w) the fingers close on the points that
+lie in the pad footprint between them: from ``-margin`` (just outside the sampled point) to
+``w`` along the closing axis. The left pad stops at the first point, the right pad at the last;
+the points within ``contact_depth`` of each are the contact points the score is computed on
+(:mod:`normalgrasp.scoring`, fused into the same compiled pass for speed). The grasp centre is
+moved to the midpoint of the two contacts, so a symmetric gripper closing from there touches
+both at once, and the reported width is the distance between the contacts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .frames import grasps2world_from_axes
+from .sampling import rotation_basis
+
+STATUS = {
+    0: "grasp",
+    1: "nothing between the fingers",
+    2: "same contacts as a narrower width",
+    3: "contacts closer than min_contact_width",
+    4: "contacts wider than the gripper opens",
+    5: "too few points under a pad",
+}
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """contact_depth : points within this distance (m) of a pad's first contact count as touched.
+    min_contact_width : the contacts must be at least this far apart (m); > 2 contact_depth.
+    min_contact_points : each pad must touch at least this many points.
+    pregrasp_clearance : the opening before closing is the contact width plus twice this (m),
+    capped by the gripper's maximum opening."""
+
+    contact_depth: float = 0.003
+    min_contact_width: float = 0.008
+    min_contact_points: int = 3
+    pregrasp_clearance: float = 0.01
+
+    def __post_init__(self):
+        from .errors import ConfigError
+
+        if not self.contact_depth > 0:
+            raise ConfigError(f"contacts.contact_depth must be > 0 m, got {self.contact_depth}")
+        if not self.min_contact_width > 2 * self.contact_depth:
+            raise ConfigError(
+                f"contacts.min_contact_width ({self.min_contact_width}) must exceed 2 x contact_depth "
+                f"({2 * self.contact_depth}), or the two pads would share contact points"
+            )
+        if self.min_contact_points < 1:
+            raise ConfigError(f"contacts.min_contact_points must be >= 1, got {self.min_contact_points}")
+        if self.pregrasp_clearance < 0:
+            raise ConfigError(f"contacts.pregrasp_clearance must be >= 0 m, got {self.pregrasp_clearance}")
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Grasp candidates that closed on two contacts, in the world frame.
+
+    grasps2world : (n, 4, 4); widths : (n,) contact width, m; openings : (n,) pre-grasp opening, m;
+    scores : (n,); sample, rotation, width_index : (n,) int, where each came from.
+    """
+
+    grasps2world: np.ndarray
+    widths: np.ndarray
+    openings: np.ndarray
+    scores: np.ndarray
+    sample: np.ndarray
+    rotation: np.ndarray
+    width_index: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+    def take(self, index) -> "Candidates":
+        return Candidates(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
+
+
+def max_contact_width(gripper, params: ContactParams) -> float:
+    """The widest contact pair the gripper can still close on with a little play."""
+    return gripper.max_opening - params.contact_depth
+
+
+def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, widths, gripper, params: ContactParams, rotations: int):
+    """Run the closing kernel; returns ``(status, s_min, s_max, score, n_left, n_right)``, each
+    of shape ``(samples, rotations, widths)``."""
+    from ._kernels import close_fingers as kernel
+
+    shape = (len(samples_world), rotations, len(widths))
+    status = np.zeros(shape, dtype=np.int8)
+    s_min, s_max, score = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    n_left, n_right = np.zeros(shape, dtype=np.int32), np.zeros(shape, dtype=np.int32)
+    kernel(
+        points_world, normals_world, *grid.arrays(),
+        np.ascontiguousarray(samples_world), x, u, v, rotations, np.asarray(widths, dtype=float),
+        0.5 * gripper.pad_width, 0.5 * gripper.pad_height, params.contact_depth, params.contact_depth,
+        params.min_contact_width, max_contact_width(gripper, params), params.min_contact_points,
+        status, s_min, s_max, score, n_left, n_right,
+    )
+    return status, s_min, s_max, score, n_left, n_right
+
+
+def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, gripper, params: ContactParams, rotations: int) -> Candidates:
+    """Poses of the candidates with status 0, centred between their contacts."""
+    i, j, k = np.nonzero(status == 0)
+    lo, hi = s_min[i, j, k], s_max[i, j, k]
+    widths = hi - lo
+    closing = x[i]
+    y, approach = rotation_basis(u[i], v[i], rotations, j)
+    centres = samples_world[i] + (0.5 * (lo + hi))[:, None] * closing
+    poses = grasps2world_from_axes(centres, closing, approach)
+    openings = np.minimum(widths + 2 * params.pregrasp_clearance, gripper.max_opening)
+    return Candidates(poses, widths, openings, score[i, j, k], i, j, k)
+
+
+def close_one(points_world, sample_world, closing, y_axis, approach, width, gripper, params: ContactParams):
+    """Close the fingers of one candidate with plain numpy (the kernel's reference twin).
+
+    Returns ``(status, s_min, s_max, left, right)`` where ``left``/``right`` index the contact
+    points of each pad in ``points_world``. ``s`` is measured along ``closing`` from the sample.
+    """
+    d = points_world - sample_world
+    s, a, b = d @ closing, d @ y_axis, d @ approach
+    inside = (s >= -params.contact_depth) & (s <= width) & (np.abs(a) <= 0.5 * gripper.pad_width) & (np.abs(b) <= 0.5 * gripper.pad_height)
+    idx = np.flatnonzero(inside)
+    empty = np.zeros(0, np.int64)
+    if len(idx) == 0:
+        return 1, 0.0, 0.0, empty, empty
+    lo, hi = s[idx].min(), s[idx].max()
+    left = idx[s[idx] <= lo + params.contact_depth]
+    right = idx[s[idx] >= hi - params.contact_depth]
+    if hi - lo < params.min_contact_width:
+        return 3, lo, hi, left, right
+    if hi - lo > max_contact_width(gripper, params):
+        return 4, lo, hi, left, right
+    if min(len(left), len(right)) < params.min_contact_points:
+        return 5, lo, hi, left, right
+    return 0, lo, hi, left, right

@@ -1,0 +1,250 @@
+"""Stage 1, load: point clouds and depth images in, grasp files out.
+
+Readers give a :class:`Cloud` in the world frame: the camera frame unless a
+``camera2world`` transform (the hand-eye calibration) is given. The camera position is
+kept, because normals are oriented towards it.
+
+Writers are atomic: they write a temporary file beside the target and rename it, so a
+failed run never leaves a partly written output.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .frames import check_transform, transform_points, rotate_vectors
+
+UNITS = {"m": 1.0, "mm": 0.001}
+CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".pts", ".txt", ".npy", ".npz", ".png")
+
+
+@dataclass(frozen=True)
+class Cloud:
+    """A point cloud in the world frame.
+
+    points_world : (n, 3) float, metres
+    normals_world : (n, 3) float unit vectors, or None
+    colors : (n, 3) float in [0, 1], or None
+    camera_position_world : (3,) float, metres -- the viewpoint
+    camera2world : (4, 4) float -- the transform the points were mapped with
+    source : str -- where the points came from
+    """
+
+    points_world: np.ndarray
+    normals_world: "np.ndarray | None" = None
+    colors: "np.ndarray | None" = None
+    camera_position_world: np.ndarray = None
+    camera2world: np.ndarray = None
+    source: str = "<array>"
+
+    def __len__(self) -> int:
+        return len(self.points_world)
+
+
+def make_cloud(points, normals=None, colors=None, camera2world=None, units: str = "m", source="<array>") -> Cloud:
+    """Validate arrays given in the camera frame (or world frame if ``camera2world`` is None)
+    and return a :class:`Cloud` in the world frame. Rows with NaN or inf are dropped."""
+    if units not in UNITS:
+        raise InputError(f"units must be one of {sorted(UNITS)}, got {units!r}")
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] not in (3, 6):
+        raise InputError(f"{source}: points must have shape (n, 3) or (n, 6), got {points.shape}")
+    if points.shape[1] == 6:
+        points, normals = points[:, :3], points[:, 3:]
+    if normals is not None:
+        normals = np.asarray(normals, dtype=float)
+        if normals.shape != points.shape:
+            raise InputError(f"{source}: normals shape {normals.shape} does not match points {points.shape}")
+    if colors is not None:
+        colors = np.asarray(colors, dtype=float)
+        if colors.shape != points.shape:
+            colors = None
+    finite = np.all(np.isfinite(points), axis=1)
+    if normals is not None:
+        finite &= np.all(np.isfinite(normals), axis=1) & (np.linalg.norm(normals, axis=1) > 1e-9)
+    if len(points) == 0:
+        raise InputError(f"{source}: the cloud is empty")
+    if not finite.any():
+        raise InputError(f"{source}: every point is NaN or inf")
+    points = points[finite] * UNITS[units]
+    if normals is not None:
+        normals = normals[finite]
+        normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    if colors is not None:
+        colors = colors[finite]
+    camera2world = np.eye(4) if camera2world is None else check_transform(camera2world, "camera2world")
+    if not np.allclose(camera2world, np.eye(4)):
+        points = transform_points(camera2world, points)
+        if normals is not None:
+            normals = rotate_vectors(camera2world, normals)
+    return Cloud(
+        points_world=np.ascontiguousarray(points),
+        normals_world=None if normals is None else np.ascontiguousarray(normals),
+        colors=colors,
+        camera_position_world=camera2world[:3, 3].copy(),
+        camera2world=camera2world,
+        source=source,
+    )
+
+
+def points_from_depth(depth_m: np.ndarray, intrinsics) -> np.ndarray:
+    """Back-project a depth image ``(h, w)`` in metres (0 or NaN = missing) to camera-frame points.
+
+    intrinsics : (fx, fy, cx, cy) in pixels, or a (3, 3) camera matrix.
+    Camera frame: x right, y down, z forward (OpenCV).
+    """
+    fx, fy, cx, cy = intrinsics_tuple(intrinsics)
+    depth_m = np.asarray(depth_m, dtype=float)
+    if depth_m.ndim != 2:
+        raise InputError(f"a depth image must be 2-D (h, w), got shape {depth_m.shape}")
+    v, u = np.nonzero(np.isfinite(depth_m) & (depth_m > 0))
+    z = depth_m[v, u]
+    return np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1)
+
+
+def intrinsics_tuple(intrinsics) -> tuple:
+    if intrinsics is None:
+        raise InputError("a depth image needs camera intrinsics: pass --intrinsics FX FY CX CY (pixels)")
+    K = np.asarray(intrinsics, dtype=float)
+    if K.shape == (3, 3):
+        K = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
+    if K.shape != (4,) or not np.all(np.isfinite(K)) or K[0] <= 0 or K[1] <= 0:
+        raise InputError(f"intrinsics must be (fx, fy, cx, cy) with fx, fy > 0, or a 3x3 matrix, got {np.asarray(intrinsics).tolist()}")
+    return tuple(float(k) for k in K)
+
+
+def load_camera_pose(path) -> np.ndarray:
+    """A 4x4 camera2world transform from .npy, .json ({"camera2world": ...}) or whitespace text."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"camera pose file '{path}' not found")
+    try:
+        if path.suffix == ".npy":
+            T = np.load(path, allow_pickle=False)
+        elif path.suffix == ".json":
+            data = json.loads(path.read_text())
+            T = data.get("camera2world", data) if isinstance(data, dict) else data
+        else:
+            T = np.loadtxt(path)
+    except (ValueError, OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"camera pose file '{path}' is not readable as a 4x4 matrix ({exc})") from None
+    return check_transform(T, f"camera pose in '{path}'")
+
+
+def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cloud:
+    """Read a cloud file into the world frame.
+
+    Formats: PLY, PCD (ascii, binary, binary_compressed; organized clouds with NaN), XYZ/TXT/PTS
+    (3 or 6 columns), NPY/NPZ (n x 3, n x 6 with normals, a float depth image in metres, or a dict
+    with ``depth`` and ``intrinsics_matrix`` as in 6-DOF GraspNet's demo data) and 16-bit PNG
+    depth in millimetres. Depth images need ``intrinsics`` unless the file carries them.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"input '{path}' not found")
+    suffix = path.suffix.lower()
+    if suffix not in CLOUD_SUFFIXES:
+        raise InputError(f"input '{path}': unknown format '{suffix}' (known: {' '.join(CLOUD_SUFFIXES)})")
+    source = str(path)
+    normals = colors = None
+    if suffix in (".ply", ".pcd"):
+        points, normals, colors = _read_open3d(path)
+    elif suffix in (".xyz", ".xyzn", ".pts", ".txt"):
+        try:
+            data = np.loadtxt(path, ndmin=2, comments="#")
+        except ValueError as exc:
+            raise InputError(f"input '{path}' is not a table of numbers ({str(exc).splitlines()[0]})") from None
+        if data.shape[1] < 3:
+            raise InputError(f"input '{path}' needs at least 3 columns (x y z), got {data.shape[1]}")
+        points = data[:, :6] if data.shape[1] >= 6 else data[:, :3]
+    elif suffix == ".png":
+        depth = _read_png_depth(path)
+        points = points_from_depth(depth, intrinsics)
+    else:
+        points, normals = _read_numpy(path, intrinsics)
+    return make_cloud(points, normals, colors, camera2world, units if suffix != ".png" else "m", source)
+
+
+def _read_open3d(path: Path):
+    import open3d as o3d
+
+    try:
+        pcd = o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
+    except (RuntimeError, UnicodeDecodeError) as exc:
+        raise InputError(f"input '{path}' could not be read ({exc})") from None
+    points = np.asarray(pcd.points)
+    if len(points) == 0:
+        raise InputError(f"input '{path}' could not be read or holds no points (truncated or not a {path.suffix[1:].upper()} file?)")
+    normals = np.asarray(pcd.normals) if pcd.has_normals() else None
+    colors = np.asarray(pcd.colors) if pcd.has_colors() else None
+    return points, normals, colors
+
+
+def _read_png_depth(path: Path) -> np.ndarray:
+    import open3d as o3d
+
+    image = np.asarray(o3d.io.read_image(str(path)))
+    if image.ndim != 2 or image.dtype != np.uint16:
+        raise InputError(f"input '{path}': a depth PNG must be single-channel 16-bit (millimetres), got {image.dtype} {image.shape}")
+    return image.astype(float) * 0.001
+
+
+def _read_numpy(path: Path, intrinsics):
+    try:
+        try:
+            data = np.load(path, allow_pickle=False)
+        except ValueError:  # object arrays (a pickled dict, as 6-DOF GraspNet's demo frames)
+            data = np.load(path, allow_pickle=True, encoding="latin1")
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"input '{path}' is not a readable NumPy file ({exc})") from None
+    if isinstance(data, np.lib.npyio.NpzFile):
+        data = {k: data[k] for k in data.files}
+    elif data.dtype == object and data.shape == ():
+        data = data.item()
+    if isinstance(data, dict):
+        if "depth" in data:
+            K = data.get("intrinsics_matrix", data.get("intrinsics", data.get("K", intrinsics)))
+            return points_from_depth(data["depth"], intrinsics if intrinsics is not None else K), None
+        if "points" in data:
+            return np.asarray(data["points"], dtype=float), data.get("normals")
+        raise InputError(f"input '{path}' holds keys {sorted(data)}; expected 'points' or 'depth' (+ intrinsics)")
+    data = np.asarray(data)
+    if data.ndim == 2 and data.shape[1] in (3, 6):
+        return data.astype(float), None
+    if data.ndim == 2:
+        return points_from_depth(data, intrinsics), None
+    raise InputError(f"input '{path}': array of shape {data.shape} is neither points (n x 3 / n x 6) nor a depth image")
+
+
+def write_atomic(path, write) -> None:
+    """Call ``write(file)`` on a temporary file beside ``path`` and rename it into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(result, path) -> None:
+    """Write ``result.to_dict()`` as JSON (schema ``normalgrasp.grasps/1``)."""
+    text = json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n"
+    write_atomic(path, lambda f: f.write(text.encode()))
+
+
+def write_graspnet(result, path) -> None:
+    """Write a GraspNet-1Billion ``GraspGroup`` array ``(n, 17)`` as .npy."""
+    array = result.to_graspnet()
+    write_atomic(path, lambda f: np.save(f, array))

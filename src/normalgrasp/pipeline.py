@@ -1,0 +1,309 @@
+"""``detect()``: the stages of thesis Algorithm 1 in order, each timed and counted."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .collision import above_plane, count_points_in_hand, hand_boxes
+from .config import DetectorConfig
+from .contacts import STATUS, Candidates, candidates_from_contacts, close_fingers, close_one
+from .errors import InputError
+from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
+from .io import Cloud, load_cloud, make_cloud
+from .normals import estimate_normals, orient_towards
+from .preprocess import preprocess
+from .ranking import band, select
+from .sampling import candidate_frames, desired_normals, sample_points
+from .spatial import build_grid
+
+SCHEMA = "normalgrasp.grasps/1"
+MIN_POINTS = 10
+MAX_EXTENT_M, MIN_EXTENT_M = 5.0, 0.005
+REJECTED_KEPT = 500
+
+
+@dataclass
+class GraspResult:
+    """Ranked grasps in the world frame.
+
+    grasps2world : (k, 4, 4) gripper2world poses (columns closing x, y, approach z; origin the grasp centre)
+    widths : (k,) distance between the two contacts, m
+    openings : (k,) opening to command before closing, m
+    scores : (k,) in (0, 1]
+    contacts_world : (k, 2, 3) centroids of the left and right pads' contact points, m
+    object_ids : (k,) object cluster each grasp is on
+    reason : why there is no grasp, or None
+    report : one dict per stage: seconds, counts in and out
+    """
+
+    grasps2world: np.ndarray
+    widths: np.ndarray
+    openings: np.ndarray
+    scores: np.ndarray
+    contacts_world: np.ndarray
+    object_ids: np.ndarray
+    reason: "str | None"
+    report: list
+    config: DetectorConfig
+    source: str = "<array>"
+    plane: "list | None" = None
+    camera_position_world: "np.ndarray | None" = None
+    rejected: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+    @property
+    def bands(self) -> list:
+        return [band(s) for s in self.scores]
+
+    @property
+    def seconds(self) -> float:
+        return float(sum(s["seconds"] for s in self.report))
+
+    def to_dict(self, timing: bool = True) -> dict:
+        quats = quaternion_wxyz_from_matrix(self.grasps2world[:, :3, :3]) if len(self) else np.zeros((0, 4))
+        grasps = []
+        for r in range(len(self)):
+            T = self.grasps2world[r]
+            grasps.append({
+                "rank": r + 1,
+                "score": _f(self.scores[r]),
+                "band": band(self.scores[r]),
+                "width": _f(self.widths[r]),
+                "opening": _f(self.openings[r]),
+                "position": _fl(T[:3, 3]),
+                "rotation": [_fl(row) for row in T[:3, :3]],
+                "quaternion_wxyz": _fl(quats[r]),
+                "approach": _fl(T[:3, 2]),
+                "closing": _fl(T[:3, 0]),
+                "pose": [_fl(row) for row in T],
+                "contacts": [_fl(c) for c in self.contacts_world[r]],
+                "object_id": int(self.object_ids[r]),
+            })
+        stages = [{k: (v if k != "seconds" or timing else None) for k, v in s.items()} for s in self.report]
+        return {
+            "schema": SCHEMA,
+            "frame": "world",
+            "units": {"length": "m", "angle": "rad"},
+            "convention": "pose = gripper2world; columns: closing (x), y = approach x closing, approach (z); "
+                          "origin midway between the contacts at the pads' centre; quaternion (w, x, y, z)",
+            "grasps": grasps,
+            "reason": self.reason,
+            "meta": {
+                "input": self.source,
+                "version": __version__,
+                "seed": self.config.seed,
+                "config": self.config.to_dict(),
+                "table_plane": self.plane,
+                "camera_position": None if self.camera_position_world is None else _fl(self.camera_position_world),
+                "stages": stages,
+                "seconds_total": _f(self.seconds) if timing else None,
+            },
+        }
+
+    def to_graspnet(self) -> np.ndarray:
+        """GraspNet-1Billion ``GraspGroup`` array ``(k, 17)``: score, width, height, depth,
+        rotation (row-major, columns approach, closing, approach x closing), translation, object id.
+        Translation is our grasp centre; depth is the distance from it to the fingertips along the
+        approach; height is the pad height."""
+        g = self.config.gripper
+        out = np.zeros((len(self), 17))
+        out[:, 0] = self.scores
+        out[:, 1] = self.widths
+        out[:, 2] = g.pad_height
+        out[:, 3] = g.fingertip_z
+        out[:, 4:13] = graspnet_rotation_from_gripper(self.grasps2world[:, :3, :3]).reshape(-1, 9)
+        out[:, 13:16] = self.grasps2world[:, :3, 3]
+        out[:, 16] = self.object_ids
+        return out
+
+    def table(self) -> str:
+        """A short ranked table for the terminal."""
+        if not len(self):
+            return f"no grasp: {self.reason}"
+        lines = [f"{'rank':>4} {'score':>6} {'band':<11} {'width mm':>8} {'x':>8} {'y':>8} {'z':>8}  approach"]
+        for r in range(len(self)):
+            p, a = self.grasps2world[r, :3, 3], self.grasps2world[r, :3, 2]
+            lines.append(f"{r + 1:>4} {self.scores[r]:6.3f} {band(self.scores[r]):<11} {1000 * self.widths[r]:8.1f} "
+                         f"{p[0]:8.3f} {p[1]:8.3f} {p[2]:8.3f}  ({a[0]:+.2f} {a[1]:+.2f} {a[2]:+.2f})")
+        return "\n".join(lines)
+
+
+def _f(v) -> float:
+    return round(float(v), 9)
+
+
+def _fl(a) -> list:
+    return [round(float(v), 9) for v in np.ravel(a)]
+
+
+class _Report:
+    def __init__(self, progress=None):
+        self.stages: list = []
+        self.progress = progress
+        self._t = time.perf_counter()
+
+    def stage(self, name: str, count_in: int, count_out: int, **details):
+        now = time.perf_counter()
+        self.stages.append({"stage": name, "seconds": round(now - self._t, 6), "in": int(count_in), "out": int(count_out), **details})
+        self._t = now
+        if self.progress is not None:
+            self.progress(name)
+
+
+def as_cloud(points, normals=None, units="m", camera2world=None) -> Cloud:
+    """A :class:`Cloud` from a Cloud, an Open3D point cloud, an (n, 3)/(n, 6) array or a file path."""
+    if isinstance(points, Cloud):
+        return points
+    if isinstance(points, (str, Path)):
+        return load_cloud(points, units=units, camera2world=camera2world)
+    if hasattr(points, "points") and hasattr(points, "has_normals"):  # open3d.geometry.PointCloud
+        if normals is None and points.has_normals():
+            normals = np.asarray(points.normals)
+        colors = np.asarray(points.colors) if points.has_colors() else None
+        return make_cloud(np.asarray(points.points), normals, colors, camera2world, units, "<open3d>")
+    return make_cloud(points, normals, None, camera2world, units)
+
+
+def check_scale(points_world: np.ndarray, source: str) -> None:
+    if len(points_world) < MIN_POINTS:
+        raise InputError(f"{source}: {len(points_world)} valid points, at least {MIN_POINTS} are needed")
+    extent = float(np.max(np.percentile(points_world, 98, axis=0) - np.percentile(points_world, 2, axis=0)))
+    if extent > MAX_EXTENT_M:
+        raise InputError(f"{source}: the cloud spans {extent:.0f} m; is it in millimetres? pass --units mm (units='mm')")
+    if extent < MIN_EXTENT_M:
+        raise InputError(f"{source}: the cloud spans only {extent * 1000:.2f} mm; check its units (normalgrasp works in metres)")
+
+
+def detect(points, normals=None, config: "DetectorConfig | None" = None, *, units: str = "m",
+           camera2world=None, progress=None) -> GraspResult:
+    """Detect parallel-jaw grasps on a point cloud.
+
+    Parameters
+    ----------
+    points : (n, 3) or (n, 6) float array (metres, camera frame unless ``camera2world``), an
+        Open3D ``PointCloud``, a :class:`Cloud`, or a path to a cloud file.
+    normals : (n, 3) float, optional surface normals of ``points``.
+    config : DetectorConfig, optional; the defaults follow the thesis.
+    camera2world : (4, 4) optional transform from the camera frame to the world (robot) frame.
+    progress : optional callable, called with each stage's name when it ends.
+
+    Returns
+    -------
+    GraspResult, with no grasps and a ``reason`` when no candidate survives.
+    """
+    config = config or DetectorConfig()
+    rep = _Report(progress)
+    cloud = as_cloud(points, normals, units, camera2world)
+    check_scale(cloud.points_world, cloud.source)
+    rep.stage("load", len(cloud), len(cloud))
+    rng = np.random.default_rng(config.seed)
+    g = config.gripper
+
+    def empty(reason: str, scene_plane=None) -> GraspResult:
+        z = np.zeros((0,))
+        return GraspResult(np.zeros((0, 4, 4)), z, z, z, np.zeros((0, 2, 3)), np.zeros(0, np.int64), reason,
+                           rep.stages, config, cloud.source, scene_plane, cloud.camera_position_world)
+
+    scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess, config.seed)
+    plane = scene.plane.to_list() if scene.plane is not None else None
+    rep.stage("preprocess", len(cloud), int(scene.object_mask.sum()), **scene.counts)
+    if not scene.object_mask.any():
+        where = "above the table plane" if scene.plane is not None else "in the cloud"
+        return empty(f"preprocess: no object found {where}", plane)
+
+    points_world = np.ascontiguousarray(scene.points_world)
+    if cloud.normals_world is not None and config.normals.use_input:
+        normals_world = cloud.normals_world[scene.kept_index]
+        if config.normals.orientation == "camera":
+            normals_world = orient_towards(points_world, normals_world, cloud.camera_position_world)
+        normals_source = "input"
+    else:
+        normals_world = estimate_normals(points_world, cloud.camera_position_world, config.normals)
+        normals_source = "estimated"
+    normals_world = np.ascontiguousarray(normals_world)
+    rep.stage("normals", len(points_world), len(points_world), source=normals_source)
+
+    from scipy.spatial import cKDTree
+
+    region = np.flatnonzero(scene.object_mask)
+    count = config.sampling.resolved_count(len(cloud), len(region))
+    chosen = region[sample_points(points_world[region], count, config.sampling.method, rng)]
+    samples_world = points_world[chosen]
+    tree = cKDTree(points_world)
+    mean_normals = desired_normals(tree, points_world, normals_world, samples_world, 0.5 * g.pad_width)
+    x, u, v = candidate_frames(mean_normals, config.sampling.rotations, rng)
+    widths = config.sampling.resolved_widths(g.max_opening)
+    n_candidates = len(chosen) * config.sampling.rotations * len(widths)
+    rep.stage("sampling", len(region), n_candidates, samples=len(chosen), rotations=config.sampling.rotations,
+              widths=[float(w) for w in widths])
+
+    grid = build_grid(points_world, max(0.01, 0.5 * g.pad_width))
+    status, s_min, s_max, score, _, _ = close_fingers(points_world, normals_world, grid, samples_world, x, u, v,
+                                                     widths, g, config.contacts, config.sampling.rotations)
+    cands = candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, g, config.contacts,
+                                     config.sampling.rotations)
+    codes, numbers = np.unique(status, return_counts=True)
+    rejected_by = {STATUS[int(c)]: int(n) for c, n in zip(codes, numbers) if c != 0}
+    rep.stage("contacts", n_candidates, len(cands), rejected=rejected_by)
+    if not len(cands):
+        top = max(rejected_by, key=rejected_by.get)
+        return empty(f"contacts: no candidate closed on two contacts (most common: {top})", plane)
+
+    p = config.collision
+    centres, halves = hand_boxes(g, cands.widths, cands.openings, p)
+    plane_ok = above_plane(cands.grasps2world, centres, halves, scene.plane, p.plane_clearance)
+
+    def is_free(idx):
+        ok = plane_ok[idx].copy()
+        sub = idx[ok]
+        counts = count_points_in_hand(points_world, grid, cands.grasps2world[sub], centres[sub], halves[sub], p.max_points)
+        ok[np.flatnonzero(ok)] = counts <= p.max_points
+        return ok
+
+    if p.exhaustive:
+        free_all = is_free(np.arange(len(cands)))
+        kept, checked, free = select(cands.grasps2world, cands.scores, lambda idx: free_all[idx], config.ranking)
+        checked, free = np.arange(len(cands)), free_all
+    else:
+        kept, checked, free = select(cands.grasps2world, cands.scores, is_free, config.ranking)
+    n_plane = int((~plane_ok[checked]).sum())
+    rep.stage("collision", len(checked), int(free.sum()), below_table=n_plane,
+              hand_hits_points=int(len(checked) - free.sum() - n_plane), unchecked=int(len(cands) - len(checked)))
+    rep.stage("ranking", int(free.sum()), len(kept))
+
+    result_rejected = _rejected(cands, checked[~free][:REJECTED_KEPT], plane_ok)
+    if not len(kept):
+        reason = ("collision: every candidate that closed on two contacts hits the table or the cloud"
+                  if free.sum() == 0 else f"ranking: no grasp scores at least {config.ranking.min_score}")
+        res = empty(reason, plane)
+        res.rejected = result_rejected
+        return res
+    best = cands.take(kept)
+    contacts_world = np.zeros((len(kept), 2, 3))
+    for r in range(len(kept)):
+        T = best.grasps2world[r]
+        sample = samples_world[best.sample[r]]
+        _, _, _, left, right = close_one(points_world, sample, T[:3, 0], T[:3, 1], T[:3, 2],
+                                         widths[best.width_index[r]], g, config.contacts)
+        contacts_world[r] = [points_world[left].mean(axis=0), points_world[right].mean(axis=0)]
+    return GraspResult(best.grasps2world, best.widths, best.openings, best.scores, contacts_world,
+                       np.maximum(scene.object_ids[chosen[best.sample]], 0), None, rep.stages, config,
+                       cloud.source, plane, cloud.camera_position_world, result_rejected)
+
+
+def _rejected(cands: Candidates, idx: np.ndarray, plane_ok: np.ndarray) -> dict:
+    """The best rejected candidates with their reason, for viewers."""
+    return {
+        "grasps2world": cands.grasps2world[idx],
+        "widths": cands.widths[idx],
+        "openings": cands.openings[idx],
+        "scores": cands.scores[idx],
+        "reasons": ["below table plane" if not plane_ok[i] else "hand hits points" for i in idx],
+    }

@@ -1,0 +1,227 @@
+"""Stage 2, pre-process (thesis 3.3 and 3.3.5, Algorithm 1 lines 1-3).
+
+1. optional region-of-interest box crop (R);
+2. RANSAC ground plane; its inliers are removed and its model is kept, because later
+   stages treat it as an obstacle;
+3. statistical outlier removal on what is above the plane;
+4. the main region of interest R_m: the clusters of points that stand on the table,
+   so that no candidate is sampled on the cloud's edges or on the background.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class PreprocessParams:
+    """Parameters of :func:`preprocess`. Lengths in metres, in the world frame.
+
+    roi_min, roi_max : box corners of the region of interest R, or None for no crop.
+    table : find and remove a supporting plane (False for object-only, e.g. fused, clouds).
+    plane_distance : RANSAC inlier distance; points higher than this above the plane are objects.
+    plane_iterations : RANSAC iterations.
+    plane_min_fraction : the plane must hold at least this fraction of the points.
+    outlier_neighbors, outlier_std_ratio : statistical outlier removal (0 neighbours disables it).
+    cluster_distance : two points closer than this belong to the same object (DBSCAN eps).
+    cluster_min_points : smallest object, in points.
+    max_base_height : an object's lowest point must be at most this high above the table.
+    max_object_size : clusters wider than this are background, not objects.
+    roi_margin : margin added around the objects' bounding box to form R_m.
+    """
+
+    roi_min: "tuple | None" = None
+    roi_max: "tuple | None" = None
+    table: bool = True
+    plane_distance: float = 0.01
+    plane_iterations: int = 1000
+    plane_min_fraction: float = 0.05
+    outlier_neighbors: int = 20
+    outlier_std_ratio: float = 2.0
+    cluster_distance: float = 0.015
+    cluster_min_points: int = 50
+    max_base_height: float = 0.04
+    max_object_size: float = 0.5
+    roi_margin: float = 0.01
+
+    def __post_init__(self):
+        for name in ("plane_distance", "cluster_distance", "max_base_height", "max_object_size"):
+            if not getattr(self, name) > 0:
+                raise _config_error(f"preprocess.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.plane_min_fraction < 1:
+            raise _config_error(f"preprocess.plane_min_fraction must be in (0, 1), got {self.plane_min_fraction}")
+        if self.plane_iterations < 1 or self.cluster_min_points < 1 or self.outlier_neighbors < 0:
+            raise _config_error("preprocess.plane_iterations and cluster_min_points must be >= 1, outlier_neighbors >= 0")
+        if (self.roi_min is None) != (self.roi_max is None):
+            raise _config_error("preprocess.roi_min and roi_max must be given together")
+
+
+def _config_error(message):
+    from .errors import ConfigError
+
+    return ConfigError(message)
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A plane ``normal . p + offset = 0`` in the world frame, normal pointing to the camera side (up)."""
+
+    normal: np.ndarray
+    offset: float
+
+    def height(self, points_world: np.ndarray) -> np.ndarray:
+        """Signed distance (m) of ``points_world (n, 3)`` above the plane."""
+        return points_world @ self.normal + self.offset
+
+    def to_list(self) -> list:
+        return [*map(float, self.normal), float(self.offset)]
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What later stages need from a pre-processed cloud.
+
+    points_world : (m, 3) every point kept above the table (objects and background), metres
+    object_mask : (m,) bool, True for points of the objects in R_m (where candidates are sampled)
+    object_ids : (m,) int, the object cluster of each point (-1 outside R_m)
+    plane : the table plane, or None when ``table=False``
+    roi_min, roi_max : (3,) corners of R_m's bounding box in the world frame
+    kept_index : (m,) int, row of each kept point in the input cloud
+    """
+
+    points_world: np.ndarray
+    object_mask: np.ndarray
+    object_ids: np.ndarray
+    plane: "Plane | None"
+    roi_min: np.ndarray
+    roi_max: np.ndarray
+    kept_index: np.ndarray
+    table_points_world: np.ndarray
+    counts: dict
+
+
+def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, params: PreprocessParams, seed: int = 0) -> Scene:
+    """Crop, find the table, remove outliers and find the objects of ``points_world (n, 3)``.
+
+    Raises InputError when there is no plane (with ``table=True``). A scene with a plane and no
+    object is returned with an empty ``object_mask``; the pipeline reports it as "no grasp".
+    """
+    import open3d as o3d
+
+    counts = {"in": len(points_world)}
+    index = np.arange(len(points_world))
+    if params.roi_min is not None:
+        lo, hi = np.asarray(params.roi_min, float), np.asarray(params.roi_max, float)
+        inside = np.all((points_world >= lo) & (points_world <= hi), axis=1)
+        index = index[inside]
+        counts["after_roi_crop"] = len(index)
+        if len(index) == 0:
+            raise InputError("no point lies inside the region of interest box (check roi_min / roi_max and the frame)")
+    points = points_world[index]
+
+    plane = None
+    table_points = np.zeros((0, 3))
+    if params.table:
+        if len(points) < 3:
+            raise InputError(f"only {len(points)} points: too few to find a table plane")
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+        o3d.utility.random.seed(int(seed))
+        model, inliers = pcd.segment_plane(params.plane_distance, 3, params.plane_iterations)
+        model = np.asarray(model, dtype=float)
+        scale = np.linalg.norm(model[:3])
+        if len(inliers) < params.plane_min_fraction * len(points) or not np.isfinite(scale) or scale == 0:
+            raise InputError(
+                f"no table plane found ({len(inliers)} of {len(points)} points on the best plane); "
+                "for an object-only cloud pass --no-table"
+            )
+        normal, offset = model[:3] / scale, model[3] / scale
+        if normal @ camera_position_world + offset < 0:
+            normal, offset = -normal, -offset
+        plane = Plane(normal, float(offset))
+        height = plane.height(points)
+        on_table = np.abs(height) <= params.plane_distance
+        table_points = points[on_table]
+        above = height > params.plane_distance
+        counts["table_points"] = int(on_table.sum())
+        counts["below_table"] = int((height < -params.plane_distance).sum())
+        index, points = index[above], points[above]
+        counts["above_table"] = len(index)
+
+    if params.outlier_neighbors > 0 and len(points) > params.outlier_neighbors:
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+        _, keep = pcd.remove_statistical_outlier(params.outlier_neighbors, params.outlier_std_ratio)
+        keep = np.sort(np.asarray(keep, dtype=np.int64))
+        counts["outliers"] = len(points) - len(keep)
+        index, points = index[keep], points[keep]
+
+    object_ids = _objects(points, plane, table_points, params)
+    object_mask = object_ids >= 0
+    counts["objects"] = int(object_ids.max() + 1) if object_mask.any() else 0
+    counts["object_points"] = int(object_mask.sum())
+    if object_mask.any():
+        roi_min = points[object_mask].min(axis=0) - params.roi_margin
+        roi_max = points[object_mask].max(axis=0) + params.roi_margin
+        # R_m is the objects' bounding box: points inside it are sampled, not the far background
+        object_mask = np.all((points >= roi_min) & (points <= roi_max), axis=1)
+    else:
+        roi_min = roi_max = np.zeros(3)
+    counts["out"] = int(object_mask.sum())
+    return Scene(points, object_mask, object_ids, plane, roi_min, roi_max, index, table_points, counts)
+
+
+def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: PreprocessParams) -> np.ndarray:
+    """Label each point with its object cluster (0, 1, ...) or -1 (background, too small)."""
+    import open3d as o3d
+
+    labels = -np.ones(len(points), dtype=np.int64)
+    if len(points) < params.cluster_min_points:
+        return labels
+    if plane is None:
+        labels[:] = 0
+        return labels
+    # cluster on a voxel grid a third of the cluster distance: DBSCAN cost falls with the voxel count
+    voxel = params.cluster_distance / 3.0
+    keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    centres = np.zeros((len(first), 3))
+    np.add.at(centres, inverse, points)
+    sizes = np.bincount(inverse)
+    centres /= sizes[:, None]
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(centres))
+    voxel_labels = np.asarray(pcd.cluster_dbscan(params.cluster_distance, 1))
+    point_labels = voxel_labels[inverse]
+
+    e1, e2 = _plane_basis(plane.normal)
+    table_uv = np.stack([table_points @ e1, table_points @ e2], axis=1)
+    lo, hi = np.percentile(table_uv, 1, axis=0), np.percentile(table_uv, 99, axis=0)
+    height = plane.height(points)
+    next_id = 0
+    for label in np.unique(point_labels[point_labels >= 0]):
+        members = np.flatnonzero(point_labels == label)
+        if len(members) < params.cluster_min_points:
+            continue
+        pts = points[members]
+        extent = pts.max(axis=0) - pts.min(axis=0)
+        centre_uv = np.array([pts[:, :] @ e1, pts @ e2]).mean(axis=1)
+        if (
+            height[members].min() > params.max_base_height
+            or extent.max() > params.max_object_size
+            or np.any(centre_uv < lo)
+            or np.any(centre_uv > hi)
+        ):
+            continue
+        labels[members] = next_id
+        next_id += 1
+    return labels
+
+
+def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from .frames import perpendicular_basis
+
+    u, v = perpendicular_basis(normal[None, :])
+    return u[0], v[0]

@@ -1,0 +1,95 @@
+"""Stage 8, ranking (thesis steps 6 and 8): sort by score, drop near-duplicates, keep the top k,
+and tag each grasp with the colour band of the thesis's Table 4.1."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+BANDS = (  # (lower score bound, name, RGB in [0, 1]) -- thesis Table 4.1
+    (0.75, "green", (0.0, 0.8, 0.0)),
+    (0.60, "light green", (0.55, 0.9, 0.3)),
+    (0.45, "yellow", (1.0, 0.9, 0.0)),
+    (0.35, "orange", (1.0, 0.55, 0.0)),
+    (-np.inf, "red", (0.9, 0.0, 0.0)),
+)
+
+
+@dataclass(frozen=True)
+class RankingParams:
+    """top_k : grasps returned (thesis: 10). min_score : lowest score returned.
+    dedupe_distance (m) and dedupe_angle (rad): a grasp whose centre and orientation are both
+    this close to a better kept grasp is a duplicate (a pose turned 180 degrees about its
+    approach axis is the same grasp)."""
+
+    top_k: int = 10
+    min_score: float = 0.0
+    dedupe_distance: float = 0.01
+    dedupe_angle: float = 0.2618
+
+    def __post_init__(self):
+        from .errors import ConfigError
+
+        if self.top_k < 1:
+            raise ConfigError(f"ranking.top_k must be >= 1, got {self.top_k}")
+        if self.dedupe_distance < 0 or self.dedupe_angle < 0:
+            raise ConfigError("ranking.dedupe_distance and dedupe_angle must be >= 0")
+
+
+def band(score: float) -> str:
+    """The thesis's colour band name of a score."""
+    return next(name for low, name, _ in BANDS if score > low)
+
+
+def band_color(score: float) -> tuple:
+    return next(rgb for low, _, rgb in BANDS if score > low)
+
+
+def score_order(scores: np.ndarray) -> np.ndarray:
+    """Indices by descending score; ties keep their input order (deterministic)."""
+    return np.argsort(-scores, kind="stable")
+
+
+def duplicates_of(grasps2world: np.ndarray, kept2world: np.ndarray, params: RankingParams) -> np.ndarray:
+    """``(n,)`` True where a pose is within the dedupe tolerances of any of ``kept2world (k, 4, 4)``."""
+    if len(kept2world) == 0 or len(grasps2world) == 0:
+        return np.zeros(len(grasps2world), dtype=bool)
+    d = np.linalg.norm(grasps2world[:, None, :3, 3] - kept2world[None, :, :3, 3], axis=2)
+    Ra, Rb = grasps2world[:, None, :3, :3], kept2world[None, :, :3, :3]
+    dots = np.einsum("nkij,nkij->nkj", np.broadcast_to(Ra, d.shape + (3, 3)), np.broadcast_to(Rb, d.shape + (3, 3)))
+    trace = dots.sum(axis=2)
+    trace_flipped = -dots[..., 0] - dots[..., 1] + dots[..., 2]  # turned 180 degrees about z
+    angle = np.arccos(np.clip((np.maximum(trace, trace_flipped) - 1.0) / 2.0, -1.0, 1.0))
+    return np.any((d < params.dedupe_distance) & (angle < params.dedupe_angle), axis=1)
+
+
+def select(grasps2world: np.ndarray, scores: np.ndarray, is_free, params: RankingParams):
+    """Walk the candidates best first, keeping those that ``is_free(indices) -> bool mask`` accepts
+    and that duplicate no kept grasp, until ``top_k`` are kept.
+
+    Returns ``(kept, checked, free)``: the kept indices in rank order, and the indices that were
+    collision-checked with their verdicts (lazy checking stops once ``top_k`` are kept).
+    """
+    order = score_order(scores)
+    order = order[scores[order] >= params.min_score]
+    kept: list[int] = []
+    checked, verdicts = [], []
+    pos, batch = 0, 256
+    while len(kept) < params.top_k and pos < len(order):
+        idx = order[pos:pos + batch]
+        pos += len(idx)
+        batch = min(batch * 2, 1 << 16)
+        free = is_free(idx)
+        checked.append(idx)
+        verdicts.append(free)
+        cand = idx[free]
+        cand = cand[~duplicates_of(grasps2world[cand], grasps2world[kept], params)]
+        for c in cand:
+            if not duplicates_of(grasps2world[[c]], grasps2world[kept], params)[0]:
+                kept.append(int(c))
+                if len(kept) == params.top_k:
+                    break
+    checked_idx = np.concatenate(checked) if checked else np.zeros(0, np.int64)
+    free_mask = np.concatenate(verdicts) if verdicts else np.zeros(0, bool)
+    return np.array(kept, dtype=np.int64), checked_idx, free_mask

@@ -1,0 +1,153 @@
+"""Stage 5, candidate sampling (thesis 3.3.3, Algorithm 1 lines 5-11).
+
+Farthest-point samples of the main region of interest R_m; at each sample the "desired
+normal" is the mean surface normal of the points under a pad placed there, the closing axis
+x is aligned against it, and the footprint is turned about x in ``rotations`` steps (12 x 30
+degrees), starting from a random phase per sample (the thesis's random initial orientation).
+Each (sample, rotation) is evaluated at every nominal width of the sweep by
+:mod:`normalgrasp.contacts`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .frames import perpendicular_basis
+
+THESIS_SAMPLE_RATIO = 19_200 / 243_292  # samples per input point in the thesis's experiment
+METHODS = ("auto", "fps", "voxel")
+EXACT_FPS_BUDGET = 3e8  # points x samples above which 'auto' uses the voxel sampler
+
+
+@dataclass(frozen=True)
+class SamplingParams:
+    """samples : number of samples, or None for the thesis's ratio of the input point count
+    (capped by ``max_samples`` and by the points in R_m).
+    method : 'fps' (exact farthest-point), 'voxel' (one point per voxel of a grid sized to give
+    ``samples`` voxels), or 'auto' (exact while points x samples <= 3e8).
+    widths : nominal opening sweep in metres, or None for 0.02, 0.03, ... up to the gripper's
+    maximum opening (thesis: 2 ... 10 cm).
+    rotations : steps about the closing axis (thesis: 12 of 30 degrees)."""
+
+    samples: "int | None" = None
+    max_samples: int = 20_000
+    method: str = "auto"
+    widths: "tuple | None" = None
+    rotations: int = 12
+
+    def __post_init__(self):
+        from .errors import ConfigError
+
+        if self.samples is not None and self.samples < 1:
+            raise ConfigError(f"sampling.samples must be >= 1, got {self.samples}")
+        if self.method not in METHODS:
+            raise ConfigError(f"sampling.method must be one of {METHODS}, got {self.method!r}")
+        if not 1 <= self.rotations <= 360:
+            raise ConfigError(f"sampling.rotations must be in [1, 360], got {self.rotations}")
+        if self.widths is not None and (len(self.widths) == 0 or min(self.widths) <= 0):
+            raise ConfigError("sampling.widths must be a non-empty list of positive openings in metres")
+
+    def resolved_widths(self, max_opening: float) -> np.ndarray:
+        if self.widths is not None:
+            widths = np.array(sorted(self.widths), dtype=float)
+        else:
+            widths = np.round(np.arange(0.02, max_opening + 1e-9, 0.01), 6)
+        widths = widths[widths <= max_opening + 1e-9]
+        if len(widths) == 0:
+            widths = np.array([max_opening])
+        return widths
+
+    def resolved_count(self, n_input: int, n_region: int) -> int:
+        n = self.samples if self.samples is not None else round(THESIS_SAMPLE_RATIO * n_input)
+        return int(max(1, min(n, self.max_samples if self.samples is None else n, n_region)))
+
+
+def sample_points(points_world: np.ndarray, count: int, method: str, rng: np.random.Generator) -> np.ndarray:
+    """Indices of ``count`` well-spread rows of ``points_world (n, 3)``.
+
+    'fps' is exact farthest-point sampling from a random first point. 'voxel' bisects a voxel
+    size whose occupied voxels number at least ``count``, keeps the point nearest each voxel's
+    centroid, and drops a random surplus; its spread is compared with exact FPS in
+    ``benchmarks/``.
+    """
+    n = len(points_world)
+    count = min(count, n)
+    if count == n:
+        return np.arange(n)
+    if method == "auto":
+        method = "fps" if n * count <= EXACT_FPS_BUDGET else "voxel"
+    if method == "fps":
+        from ._kernels import farthest_point_indices
+
+        return np.sort(farthest_point_indices(np.ascontiguousarray(points_world), count, int(rng.integers(n))))
+    return _voxel_sample(points_world, count, rng)
+
+
+def _voxel_sample(points: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    origin = points.min(axis=0)
+    extent = float(np.max(points.max(axis=0) - origin)) + 1e-9
+    lo, hi = 1e-6, extent  # voxel edge: hi gives one voxel, lo one per point
+    best = None
+    for _ in range(40):
+        size = np.sqrt(lo * hi)
+        keys = np.floor((points - origin) / size).astype(np.int64)
+        _, inverse = np.unique(keys, axis=0, return_inverse=True)
+        occupied = int(inverse.max()) + 1
+        if occupied >= count:
+            best, lo = (size, inverse.ravel(), occupied), size
+            if occupied <= 1.05 * count:
+                break
+        else:
+            hi = size
+    size, inverse, occupied = best
+    centroids = np.zeros((occupied, 3))
+    np.add.at(centroids, inverse, points)
+    centroids /= np.bincount(inverse, minlength=occupied)[:, None]
+    d = np.linalg.norm(points - centroids[inverse], axis=1)
+    order = np.lexsort((d, inverse))  # by voxel, nearest to the centroid first
+    first = order[np.r_[0, np.flatnonzero(np.diff(inverse[order])) + 1]]
+    keep = rng.choice(len(first), size=count, replace=False) if len(first) > count else np.arange(len(first))
+    return np.sort(first[keep])
+
+
+def desired_normals(tree, points_world: np.ndarray, normals_world: np.ndarray, samples_world: np.ndarray, radius: float) -> np.ndarray:
+    """Mean unit normal of the points within ``radius`` of each sample: the surface a pad placed
+    there would touch (thesis: "desired normal"). ``tree`` is a scipy cKDTree of ``points_world``."""
+    neighbours = tree.query_ball_point(samples_world, radius, workers=-1)
+    lengths = np.fromiter((len(nb) for nb in neighbours), dtype=np.int64, count=len(neighbours))
+    flat = np.fromiter((i for nb in neighbours for i in nb), dtype=np.int64, count=int(lengths.sum()))
+    owner = np.repeat(np.arange(len(neighbours)), lengths)
+    mean = np.zeros((len(samples_world), 3))
+    np.add.at(mean, owner, normals_world[flat])
+    norm = np.linalg.norm(mean, axis=1, keepdims=True)
+    return mean / np.where(norm > 0, norm, 1.0)
+
+
+def candidate_frames(desired_normals_world: np.ndarray, rotations: int, rng: np.random.Generator):
+    """Closing axes and footprint bases of every sample.
+
+    Returns ``x, u, v`` each ``(m, 3)``: x = -desired normal (the left pad's normal +x then faces
+    the surface), and (u, v) a basis of the plane normal to x turned by a random phase in
+    ``[0, 2 pi / rotations)``; rotation j of the sweep turns it further by ``2 pi j / rotations``.
+    """
+    x = -desired_normals_world
+    u0, v0 = perpendicular_basis(x)
+    phase = rng.uniform(0.0, 2.0 * np.pi / rotations, size=len(x))[:, None]
+    u = np.cos(phase) * u0 + np.sin(phase) * v0
+    v = np.cross(x, u)
+    return np.ascontiguousarray(x), np.ascontiguousarray(u), np.ascontiguousarray(v)
+
+
+def rotation_basis(u: np.ndarray, v: np.ndarray, rotations: int, j: np.ndarray):
+    """The footprint axes ``(y, z)`` of rotation ``j`` (int array) of each row of ``(u, v)``.
+
+    Matches the kernels: a point at footprint coordinates (a, b) in (u, v) is at
+    ``y = a cos t + b sin t``, ``z = -a sin t + b cos t``, so ``y = cos t u + sin t v`` and
+    ``z = -sin t u + cos t v`` with ``t = 2 pi j / rotations``.
+    """
+    theta = (2.0 * np.pi * np.asarray(j) / rotations)[:, None]
+    y = np.cos(theta) * u + np.sin(theta) * v
+    z = -np.sin(theta) * u + np.cos(theta) * v
+    return y, z

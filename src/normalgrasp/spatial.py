@@ -1,0 +1,44 @@
+"""A uniform grid over a cloud: the spatial index the candidate kernels walk.
+
+Points are sorted by cell; ``start[c]:start[c + 1]`` are the rows of ``order`` in cell ``c``.
+A dense grid suits the compact clouds left after the table is removed; the cell count is
+capped by growing the cell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MAX_CELLS = 4_000_000
+
+
+@dataclass(frozen=True)
+class Grid:
+    origin: np.ndarray  # (3,) float, world frame, m
+    cell: float  # m
+    dims: np.ndarray  # (3,) int64
+    start: np.ndarray  # (cells + 1,) int64
+    order: np.ndarray  # (n,) int64
+
+    def arrays(self) -> tuple:
+        return self.origin, self.cell, self.dims, self.start, self.order
+
+
+def build_grid(points_world: np.ndarray, cell: float) -> Grid:
+    """Index ``points_world (n, 3)`` on a grid of ``cell`` metres (grown if it would be too large)."""
+    if len(points_world) == 0:
+        return Grid(np.zeros(3), cell, np.ones(3, np.int64), np.zeros(2, np.int64), np.zeros(0, np.int64))
+    origin = points_world.min(axis=0)
+    extent = points_world.max(axis=0) - origin
+    while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS:
+        cell *= 1.5
+    ijk = np.floor((points_world - origin) / cell).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    order = np.argsort(key, kind="stable").astype(np.int64)
+    counts = np.bincount(key, minlength=int(np.prod(dims)))
+    start = np.zeros(len(counts) + 1, dtype=np.int64)
+    np.cumsum(counts, out=start[1:])
+    return Grid(origin.astype(float), float(cell), dims.astype(np.int64), start, order)
