@@ -1,0 +1,167 @@
+"""The command line: ``normalgrasp detect | view | sim``.
+
+Every error a user can cause ends in one line on stderr and a non-zero exit code
+(``--debug`` shows the traceback); outputs are written atomically or not at all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .errors import NormalGraspError
+
+EXIT_NO_GRASP = 5
+
+
+class Progress:
+    """Stage names with elapsed time on stderr, only when stderr is a terminal and not --quiet."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        if self.enabled:
+            sys.stderr.write(f"\r\033[K[{time.perf_counter() - self.t0:6.2f} s] {name} done")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+
+
+def _add_detect(sub):
+    p = sub.add_parser("detect", help="detect grasps on a point cloud or depth image",
+                       description="Detect ranked parallel-jaw grasps on INPUT and write them to a file.")
+    p.add_argument("input", help="cloud file: .ply .pcd .xyz .txt .npy .npz, or a depth .png/.npy with --intrinsics")
+    p.add_argument("-o", "--output", default="grasps.json", help="output file (default: grasps.json)")
+    p.add_argument("--format", choices=("json", "graspnet"), default="json",
+                   help="json (normalgrasp schema) or graspnet (GraspNet-1Billion GraspGroup .npy)")
+    p.add_argument("--gripper", default=None, help="preset (thesis, franka, robotiq-2f85) or a TOML file; default thesis")
+    p.add_argument("--top", type=int, default=None, help="number of grasps to keep (default 10)")
+    p.add_argument("--config", default=None, help="TOML file with per-stage parameters")
+    p.add_argument("--camera-pose", default=None, help="4x4 camera2world transform (.npy, .json or text)")
+    p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"), default=None,
+                   help="pinhole intrinsics in pixels, for depth images")
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates (default m)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    p.add_argument("--samples", type=int, default=None, help="number of sampled surface points (default: thesis ratio)")
+    p.add_argument("--no-table", action="store_true", help="the cloud has no supporting plane (object-only cloud)")
+    p.add_argument("--complete", action="store_true", help="the cloud is complete (fused): orient normals outward")
+    p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
+    p.add_argument("--png", default=None, help="also write a still image of the result")
+    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of a table")
+    p.set_defaults(run=run_detect)
+
+
+def run_detect(args) -> int:
+    from .config import load_config
+    from .io import load_camera_pose, load_cloud, write_graspnet, write_json
+    from .pipeline import detect
+
+    if args.top is not None and args.top < 1:
+        raise _usage(f"--top must be >= 1, got {args.top}")
+    overrides = {}
+    if args.top is not None:
+        overrides["ranking"] = {"top_k": args.top}
+    if args.samples is not None:
+        overrides["sampling"] = {"samples": args.samples}
+    if args.no_table:
+        overrides["preprocess"] = {"table": False}
+    if args.complete:
+        overrides["normals"] = {"orientation": "outward"}
+    config = load_config(args.config, gripper=args.gripper, seed=args.seed, **overrides)
+    camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
+    progress = Progress(not args.quiet)
+    t0 = time.perf_counter()
+    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics)
+    load_seconds = time.perf_counter() - t0
+    result = detect(cloud, config=config, progress=progress)
+    result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
+    progress.close()
+    if args.format == "graspnet":
+        write_graspnet(result, args.output)
+    else:
+        write_json(result, args.output)
+    if args.html or args.png:
+        from .viz import render
+
+        render(result, cloud, html=args.html, png=args.png)
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=1))
+    elif not args.quiet:
+        print(result.table())
+        print(f"{len(result)} grasps in {result.seconds:.2f} s -> {args.output}")
+    if not len(result):
+        print(f"normalgrasp: no grasp found: {result.reason}", file=sys.stderr)
+        return EXIT_NO_GRASP
+    return 0
+
+
+def _add_plugin(sub, name: str, module: str, extra: str, help_text: str):
+    """A subcommand whose implementation lives in an optional subpackage with
+    ``add_arguments(parser)`` and ``run(args) -> int``."""
+    import importlib
+
+    p = sub.add_parser(name, help=help_text, description=help_text)
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        missing = str(exc)
+        p.add_argument("rest", nargs=argparse.REMAINDER)
+        p.set_defaults(run=lambda args: _missing(name, extra, missing))
+        return
+    mod.add_arguments(p)
+    p.set_defaults(run=mod.run)
+
+
+def _missing(name: str, extra: str, why: str) -> int:
+    from .errors import MissingExtraError
+
+    raise MissingExtraError(f"'normalgrasp {name}' needs optional packages ({why}): pip install 'normalgrasp[{extra}]'")
+
+
+def _usage(message: str) -> NormalGraspError:
+    from .errors import ConfigError
+
+    return ConfigError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(prog="normalgrasp", description="Analytical 6-DOF grasp detection from point clouds.")
+    parser.add_argument("--version", action="version", version=f"normalgrasp {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    common.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: argparse.ArgumentParser(parents=[common], **kw))
+    _add_detect(sub)
+    _add_plugin(sub, "view", "normalgrasp.viz.cli", "viz", "view grasps.json as an interactive HTML page or a PNG")
+    _add_plugin(sub, "sim", "normalgrasp.sim.cli", "sim", "execute grasps in MuJoCo and measure success")
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except NormalGraspError as exc:
+        if getattr(args, "debug", False):
+            raise
+        print(f"normalgrasp: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("normalgrasp: interrupted", file=sys.stderr)
+        return 130
+    except (OSError, MemoryError) as exc:
+        if getattr(args, "debug", False):
+            raise
+        print(f"normalgrasp: error: {exc}", file=sys.stderr)
+        return 1
