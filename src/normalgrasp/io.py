@@ -48,9 +48,13 @@ class Cloud:
         return len(self.points_world)
 
 
-def make_cloud(points, normals=None, colors=None, camera2world=None, units: str = "m", source="<array>") -> Cloud:
+def make_cloud(points, normals=None, colors=None, camera2world=None, units: str = "m", source="<array>",
+               viewpoint_world=None) -> Cloud:
     """Validate arrays given in the camera frame (or world frame if ``camera2world`` is None)
-    and return a :class:`Cloud` in the world frame. Rows with NaN or inf are dropped."""
+    and return a :class:`Cloud` in the world frame. Rows with NaN or inf are dropped.
+
+    ``viewpoint_world (3,)`` overrides the camera position (default: the camera2world origin),
+    for clouds already in the world frame."""
     if units not in UNITS:
         raise InputError(f"units must be one of {sorted(UNITS)}, got {units!r}")
     points = np.asarray(points, dtype=float)
@@ -88,7 +92,7 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
         points_world=np.ascontiguousarray(points),
         normals_world=None if normals is None else np.ascontiguousarray(normals),
         colors=colors,
-        camera_position_world=camera2world[:3, 3].copy(),
+        camera_position_world=camera2world[:3, 3].copy() if viewpoint_world is None else np.asarray(viewpoint_world, float),
         camera2world=camera2world,
         source=source,
     )

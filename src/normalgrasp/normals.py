@@ -17,7 +17,7 @@ ORIENTATIONS = ("camera", "outward")
 @dataclass(frozen=True)
 class NormalParams:
     """radius : search radius, m. max_nn : neighbours. orientation : 'camera' or 'outward'.
-    use_input : keep normals that came with the cloud instead of estimating them."""
+    use_input : use normals that came with the cloud, as given, instead of estimating them."""
 
     radius: float = 0.1
     max_nn: int = 12
@@ -61,11 +61,3 @@ def orient_outward(points_world: np.ndarray, normals: np.ndarray, k: int = 12) -
     if np.sum(outward > 0) < np.sum(outward < 0):
         normals = -normals
     return normals
-
-
-def orient_towards(points_world: np.ndarray, normals: np.ndarray, viewpoint_world: np.ndarray) -> np.ndarray:
-    """Flip each normal so that it points towards ``viewpoint_world``."""
-    flip = np.einsum("ij,ij->i", viewpoint_world - points_world, normals) < 0
-    out = normals.copy()
-    out[flip] *= -1
-    return out

@@ -15,7 +15,7 @@ from .contacts import STATUS, Candidates, candidates_from_contacts, close_finger
 from .errors import InputError
 from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .io import Cloud, load_cloud, make_cloud
-from .normals import estimate_normals, orient_towards
+from .normals import estimate_normals
 from .preprocess import preprocess
 from .ranking import band, select
 from .sampling import candidate_frames, desired_normals, sample_points
@@ -157,7 +157,7 @@ class _Report:
             self.progress(name)
 
 
-def as_cloud(points, normals=None, units="m", camera2world=None) -> Cloud:
+def as_cloud(points, normals=None, units="m", camera2world=None, viewpoint_world=None) -> Cloud:
     """A :class:`Cloud` from a Cloud, an Open3D point cloud, an (n, 3)/(n, 6) array or a file path."""
     if isinstance(points, Cloud):
         return points
@@ -167,8 +167,8 @@ def as_cloud(points, normals=None, units="m", camera2world=None) -> Cloud:
         if normals is None and points.has_normals():
             normals = np.asarray(points.normals)
         colors = np.asarray(points.colors) if points.has_colors() else None
-        return make_cloud(np.asarray(points.points), normals, colors, camera2world, units, "<open3d>")
-    return make_cloud(points, normals, None, camera2world, units)
+        return make_cloud(np.asarray(points.points), normals, colors, camera2world, units, "<open3d>", viewpoint_world)
+    return make_cloud(points, normals, None, camera2world, units, viewpoint_world=viewpoint_world)
 
 
 def check_scale(points_world: np.ndarray, source: str) -> None:
@@ -182,7 +182,7 @@ def check_scale(points_world: np.ndarray, source: str) -> None:
 
 
 def detect(points, normals=None, config: "DetectorConfig | None" = None, *, units: str = "m",
-           camera2world=None, progress=None) -> GraspResult:
+           camera2world=None, viewpoint_world=None, progress=None) -> GraspResult:
     """Detect parallel-jaw grasps on a point cloud.
 
     Parameters
@@ -192,6 +192,8 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     normals : (n, 3) float, optional surface normals of ``points``.
     config : DetectorConfig, optional; the defaults follow the thesis.
     camera2world : (4, 4) optional transform from the camera frame to the world (robot) frame.
+    viewpoint_world : (3,) optional camera position for clouds given directly in the world frame
+        (default: the camera2world origin); single-view normals are oriented towards it.
     progress : optional callable, called with each stage's name when it ends.
 
     Returns
@@ -200,7 +202,7 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     """
     config = config or DetectorConfig()
     rep = _Report(progress)
-    cloud = as_cloud(points, normals, units, camera2world)
+    cloud = as_cloud(points, normals, units, camera2world, viewpoint_world)
     check_scale(cloud.points_world, cloud.source)
     rep.stage("load", len(cloud), len(cloud))
     rng = np.random.default_rng(config.seed)
@@ -220,9 +222,7 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
 
     points_world = np.ascontiguousarray(scene.points_world)
     if cloud.normals_world is not None and config.normals.use_input:
-        normals_world = cloud.normals_world[scene.kept_index]
-        if config.normals.orientation == "camera":
-            normals_world = orient_towards(points_world, normals_world, cloud.camera_position_world)
+        normals_world = cloud.normals_world[scene.kept_index]  # used as given: their orientation is the user's
         normals_source = "input"
     else:
         normals_world = estimate_normals(points_world, cloud.camera_position_world, config.normals)
@@ -238,7 +238,8 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     samples_world = points_world[chosen]
     tree = cKDTree(points_world)
     mean_normals = desired_normals(tree, points_world, normals_world, samples_world, 0.5 * g.pad_width)
-    x, u, v = candidate_frames(mean_normals, config.sampling.rotations, rng)
+    up = scene.plane.normal if scene.plane is not None else _unit(cloud.camera_position_world - samples_world.mean(axis=0))
+    x, u, v = candidate_frames(mean_normals, up, config.sampling.rotations, rng)
     widths = config.sampling.resolved_widths(g.max_opening)
     n_candidates = len(chosen) * config.sampling.rotations * len(widths)
     rep.stage("sampling", len(region), n_candidates, samples=len(chosen), rotations=config.sampling.rotations,
@@ -296,6 +297,11 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     return GraspResult(best.grasps2world, best.widths, best.openings, best.scores, contacts_world,
                        np.maximum(scene.object_ids[chosen[best.sample]], 0), None, rep.stages, config,
                        cloud.source, plane, cloud.camera_position_world, result_rejected)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else np.array([0.0, 0.0, 1.0])
 
 
 def _rejected(cands: Candidates, idx: np.ndarray, plane_ok: np.ndarray) -> dict:

@@ -139,7 +139,11 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
                 "for an object-only cloud pass --no-table"
             )
         normal, offset = model[:3] / scale, model[3] / scale
-        if normal @ camera_position_world + offset < 0:
+        side = normal @ camera_position_world + offset
+        if abs(side) < 0.05:  # camera (nearly) in the plane: objects stand on the side most points are on
+            off = points @ normal + offset
+            side = np.sum(off > params.plane_distance) - np.sum(off < -params.plane_distance)
+        if side < 0:
             normal, offset = -normal, -offset
         plane = Plane(normal, float(offset))
         height = plane.height(points)

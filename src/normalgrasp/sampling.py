@@ -125,15 +125,24 @@ def desired_normals(tree, points_world: np.ndarray, normals_world: np.ndarray, s
     return mean / np.where(norm > 0, norm, 1.0)
 
 
-def candidate_frames(desired_normals_world: np.ndarray, rotations: int, rng: np.random.Generator):
+def candidate_frames(desired_normals_world: np.ndarray, up_world: np.ndarray, rotations: int, rng: np.random.Generator):
     """Closing axes and footprint bases of every sample.
 
     Returns ``x, u, v`` each ``(m, 3)``: x = -desired normal (the left pad's normal +x then faces
     the surface), and (u, v) a basis of the plane normal to x turned by a random phase in
     ``[0, 2 pi / rotations)``; rotation j of the sweep turns it further by ``2 pi j / rotations``.
+    ``u`` starts from ``up_world (3,)`` (the table normal) projected normal to x, so that moving the
+    cloud moves the candidates with it; where x is parallel to up, from a fixed world axis.
     """
     x = -desired_normals_world
-    u0, v0 = perpendicular_basis(x)
+    u0 = up_world[None, :] - (x @ up_world)[:, None] * x
+    norm = np.linalg.norm(u0, axis=1)
+    flat = norm < 1e-3
+    if flat.any():
+        u0[flat] = perpendicular_basis(x[flat])[0]
+        norm[flat] = 1.0
+    u0 /= norm[:, None]
+    v0 = np.cross(x, u0)
     phase = rng.uniform(0.0, 2.0 * np.pi / rotations, size=len(x))[:, None]
     u = np.cos(phase) * u0 + np.sin(phase) * v0
     v = np.cross(x, u)

@@ -1,0 +1,95 @@
+"""Every physical and protocol parameter of the simulated benchmark, in one frozen dataclass.
+
+Units: metres, kilograms, seconds, newtons. The sources of the values are listed in
+``docs/benchmark.md``; every report prints the resolved values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from ..errors import ConfigError
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Physics, hand and protocol parameters.
+
+    timestep : MuJoCo time step, s.
+    integrator, solver, iterations, cone, impratio : MuJoCo solver settings.
+    pad_friction : sliding friction of the finger pads; the pads have a higher contact
+        priority, so this value (not MuJoCo's max rule) governs pad-object contacts.
+    object_friction, table_friction : sliding friction of the object and the table (object-table
+        contacts use the larger of the two).
+    torsional_friction, rolling_friction : the other two coefficients of ``condim`` 4/6 contacts.
+    condim : contact dimensionality of pad contacts (4 = sliding + torsional friction).
+    finger_force : force limit of the finger actuator, N; each pad presses with up to this force.
+    finger_kp : position gain of the finger actuator, N/m (saturates at ``finger_force``).
+    finger_damping : slide-joint damping, N s/m; sets the closing speed (finger_force / damping).
+    finger_mass, palm_mass : masses of one finger (body + pad) and of the palm, kg.
+    default_density : density used when an object has no listed mass, kg/m^3.
+    weld_solref : time constant and damping ratio of the hand-to-mocap weld.
+    settle_time : time the dropped object settles before sensing, s.
+    approach_distance : the hand starts this far back along the approach axis, m.
+    approach_speed : m/s.
+    collision_tolerance : hand-object/table penetration tolerated on approach, m.
+    close_time : time given to the fingers to close, s.
+    min_closed_opening : an opening below this after closing is an empty close, m.
+    lift_height, lift_speed : lift after closing, m and m/s.
+    hold_time : hold after the lift, s.
+    success_height : the object must end at least this much above its start, m.
+    """
+
+    timestep: float = 0.002
+    integrator: str = "implicitfast"
+    solver: str = "Newton"
+    iterations: int = 50
+    cone: str = "elliptic"
+    impratio: float = 10.0
+    pad_friction: float = 0.5
+    object_friction: float = 0.5
+    table_friction: float = 0.5
+    torsional_friction: float = 0.005
+    rolling_friction: float = 0.0001
+    condim: int = 4
+    finger_force: float = 70.0
+    finger_kp: float = 5000.0
+    finger_damping: float = 500.0
+    finger_mass: float = 0.1
+    palm_mass: float = 0.7
+    default_density: float = 500.0
+    weld_solref: tuple = (0.01, 1.0)
+    settle_time: float = 1.0
+    approach_distance: float = 0.10
+    approach_speed: float = 0.2
+    collision_tolerance: float = 0.001
+    close_time: float = 0.8
+    min_closed_opening: float = 0.002
+    lift_height: float = 0.05
+    lift_speed: float = 0.05
+    hold_time: float = 5.0
+    success_height: float = 0.045
+
+    def __post_init__(self):
+        object.__setattr__(self, "weld_solref", tuple(float(v) for v in self.weld_solref))
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                if not math.isfinite(v) or v < 0:
+                    raise ConfigError(f"sim.{f.name} must be a finite number >= 0, got {v!r}")
+        if not 0 < self.timestep <= 0.01:
+            raise ConfigError(f"sim.timestep must be in (0, 0.01] s, got {self.timestep}")
+        if self.weld_solref[0] < 2 * self.timestep:
+            raise ConfigError(f"sim.weld_solref time constant must be >= 2 timestep, got {self.weld_solref[0]}")
+        if self.condim not in (1, 3, 4, 6):
+            raise ConfigError(f"sim.condim must be 1, 3, 4 or 6, got {self.condim}")
+        if self.success_height > self.lift_height:
+            raise ConfigError("sim.success_height must not exceed sim.lift_height")
+
+    def replace(self, **changes) -> "SimParams":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}

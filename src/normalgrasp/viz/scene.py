@@ -1,0 +1,256 @@
+"""What a view draws: grasps, rejected candidates, table plane and cloud, from a
+:class:`~normalgrasp.pipeline.GraspResult` or from the content of a grasps.json file.
+
+Both viewers (:mod:`.html`, :mod:`.png`) draw in a *view frame*: origin at the centre of
+the grasps, z up along the table normal (world z when there is no table), so that a
+turntable camera orbits about the vertical of the scene.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..gripper import GripperGeometry
+from ..ranking import band, band_color
+
+BOX_NAMES = ("palm", "finger_left", "finger_right", "pad_left", "pad_right")
+CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float) * 0.5
+BOX_FACES = ((0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3))  # corner indices, outward
+BOX_EDGES = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7))
+REASON_COLORS = {"below table plane": (0.85, 0.2, 0.2), "hand hits points": (0.55, 0.55, 0.55)}
+OTHER_REASON_COLOR = (0.55, 0.55, 0.55)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything a view draws, in the world frame, metres.
+
+    title : the input's name
+    gripper : the geometry the grasps were detected with
+    grasps2world : (k, 4, 4) kept grasps, best first; openings, widths, scores : (k,)
+    rejected2world : (r, 4, 4) rejected candidates; rejected_openings, rejected_scores : (r,);
+        rejected_reasons : r strings
+    plane : (4,) table plane [a, b, c, d] with unit normal (a, b, c) pointing up, or None
+    camera_position_world : (3,) the sensor's position, or None
+    points_world : (n, 3) or None; colors : (n, 3) in [0, 1] or None; normals_world : (n, 3) or None
+    """
+
+    title: str
+    gripper: GripperGeometry
+    grasps2world: np.ndarray
+    openings: np.ndarray
+    widths: np.ndarray
+    scores: np.ndarray
+    rejected2world: np.ndarray
+    rejected_openings: np.ndarray
+    rejected_scores: np.ndarray
+    rejected_reasons: tuple
+    plane: "np.ndarray | None" = None
+    camera_position_world: "np.ndarray | None" = None
+    points_world: "np.ndarray | None" = None
+    colors: "np.ndarray | None" = None
+    normals_world: "np.ndarray | None" = None
+
+    @property
+    def bands(self) -> list:
+        return [band(s) for s in self.scores]
+
+    @property
+    def band_colors(self) -> np.ndarray:
+        """(k, 3) RGB in [0, 1] of each kept grasp's band."""
+        return np.array([band_color(s) for s in self.scores], dtype=float).reshape(-1, 3)
+
+    @property
+    def rejected_colors(self) -> np.ndarray:
+        """(r, 3) RGB in [0, 1] of each rejected candidate, by reason."""
+        return np.array([REASON_COLORS.get(r, OTHER_REASON_COLOR) for r in self.rejected_reasons], dtype=float).reshape(-1, 3)
+
+
+def scene_from_result(result, cloud=None) -> Scene:
+    """A :class:`Scene` of a ``GraspResult`` and, optionally, the ``Cloud`` it was detected on."""
+    rej = result.rejected or {}
+    n_rej = len(rej.get("scores", ()))
+    return Scene(
+        title=Path(str(result.source)).name,
+        gripper=result.config.gripper,
+        grasps2world=np.asarray(result.grasps2world, dtype=float).reshape(-1, 4, 4),
+        openings=np.asarray(result.openings, dtype=float),
+        widths=np.asarray(result.widths, dtype=float),
+        scores=np.asarray(result.scores, dtype=float),
+        rejected2world=np.asarray(rej.get("grasps2world", np.zeros((0, 4, 4))), dtype=float).reshape(-1, 4, 4),
+        rejected_openings=np.asarray(rej.get("openings", np.zeros(0)), dtype=float),
+        rejected_scores=np.asarray(rej.get("scores", np.zeros(0)), dtype=float),
+        rejected_reasons=tuple(str(r) for r in rej.get("reasons", ()))[:n_rej],
+        plane=None if result.plane is None else np.asarray(result.plane, dtype=float),
+        camera_position_world=_camera(result.camera_position_world),
+        **_cloud_fields(cloud),
+    )
+
+
+def load_grasps_json(path) -> dict:
+    """Read a grasps.json file; a missing, unreadable or non-normalgrasp file raises InputError."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"grasps file '{path}' not found")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"grasps file '{path}' is not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("grasps"), list):
+        raise InputError(f"grasps file '{path}' has no 'grasps' list; is it a normalgrasp detect output?")
+    return data
+
+
+def scene_from_dict(data: dict, cloud=None, source: str = "grasps.json") -> Scene:
+    """A :class:`Scene` from the content of a grasps.json file (``GraspResult.to_dict()``).
+
+    The optional ``rejected`` entry may be a list of ``{pose, opening, score, reason}`` objects
+    or a dict of parallel lists ``{grasps2world, openings, scores, reasons}``.
+    """
+    meta = data.get("meta") or {}
+    gripper_fields = (meta.get("config") or {}).get("gripper")
+    try:
+        gripper = GripperGeometry(**gripper_fields) if gripper_fields else GripperGeometry()
+    except TypeError as exc:
+        raise InputError(f"{source}: meta.config.gripper is not a gripper description ({exc})") from None
+    grasps = data["grasps"]
+    poses = _poses([g.get("pose") for g in grasps], source, "grasps")
+    scores = _numbers([g.get("score") for g in grasps], source, "score")
+    widths = _numbers([g.get("width", 0.0) for g in grasps], source, "width")
+    openings = _numbers([g.get("opening", gripper.max_opening) for g in grasps], source, "opening")
+    rej = data.get("rejected") or {}
+    if isinstance(rej, list):
+        rej = {
+            "grasps2world": [r.get("pose") for r in rej],
+            "openings": [r.get("opening", gripper.max_opening) for r in rej],
+            "scores": [r.get("score", 0.0) for r in rej],
+            "reasons": [r.get("reason", "rejected") for r in rej],
+        }
+    rej_poses = _poses(list(rej.get("grasps2world", rej.get("poses", []))), source, "rejected")
+    n_rej = len(rej_poses)
+    plane = meta.get("table_plane")
+    input_name = meta.get("input") or source
+    return Scene(
+        title=Path(str(input_name)).name,
+        gripper=gripper,
+        grasps2world=poses,
+        openings=openings,
+        widths=widths,
+        scores=scores,
+        rejected2world=rej_poses,
+        rejected_openings=_numbers(list(rej.get("openings", [gripper.max_opening] * n_rej)), source, "rejected opening"),
+        rejected_scores=_numbers(list(rej.get("scores", [0.0] * n_rej)), source, "rejected score"),
+        rejected_reasons=tuple(str(r) for r in rej.get("reasons", ["rejected"] * n_rej)),
+        plane=None if plane is None else _numbers(plane, source, "table_plane"),
+        camera_position_world=_camera(meta.get("camera_position")),
+        **_cloud_fields(cloud),
+    )
+
+
+def box_corners(gripper: GripperGeometry, grasps2world: np.ndarray, openings: np.ndarray) -> np.ndarray:
+    """Corners of each grasp's five boxes (:data:`BOX_NAMES` order) at its opening.
+
+    grasps2world : (k, 4, 4) gripper2world poses; openings : (k,) metres.
+    Returns (k, 5, 8, 3) corners in the world frame, metres; corner ``i`` has the signs of
+    :data:`CORNER_SIGNS` ``[i]`` in the gripper frame, so :data:`BOX_FACES` and :data:`BOX_EDGES` index it.
+    """
+    out = np.zeros((len(grasps2world), len(BOX_NAMES), 8, 3))
+    for i, (T, opening) in enumerate(zip(grasps2world, openings)):
+        boxes = gripper.boxes(float(opening))
+        local = np.stack([boxes[name][0] + CORNER_SIGNS * boxes[name][1] for name in BOX_NAMES])
+        out[i] = local @ T[:3, :3].T + T[:3, 3]
+    return out
+
+
+def world2view(scene: Scene) -> np.ndarray:
+    """(4, 4) transform from the world frame to the view frame: origin at the centre of the
+    grasps (else of the cloud), z along the table normal (else world z), x horizontal."""
+    if len(scene.grasps2world):
+        centre = scene.grasps2world[:, :3, 3].mean(axis=0)
+    elif len(scene.rejected2world):
+        centre = scene.rejected2world[:, :3, 3].mean(axis=0)
+    elif scene.points_world is not None:
+        centre = np.median(scene.points_world, axis=0)
+    else:
+        centre = np.zeros(3)
+    up = np.array([0.0, 0.0, 1.0]) if scene.plane is None else scene.plane[:3] / np.linalg.norm(scene.plane[:3])
+    helper = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = helper - up * (helper @ up)
+    x /= np.linalg.norm(x)
+    R = np.stack([x, np.cross(up, x), up])  # rows: the view axes in world coordinates
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = -R @ centre
+    return T
+
+
+def view_direction(scene: Scene, to_view: np.ndarray) -> tuple[float, float]:
+    """(azimuth, elevation) in degrees, about the view frame's z, of the direction from the
+    grasps to the sensor, raised to at least 25 degrees; (-60, 30) when the sensor is unknown."""
+    if scene.camera_position_world is None:
+        return -60.0, 30.0
+    d = to_view[:3, :3] @ scene.camera_position_world + to_view[:3, 3]
+    if np.linalg.norm(d[:2]) < 1e-6 * max(np.linalg.norm(d), 1e-12):
+        return -60.0, 90.0
+    azimuth = float(np.degrees(np.arctan2(d[1], d[0])))
+    elevation = float(np.degrees(np.arctan2(d[2], np.linalg.norm(d[:2]))))
+    return azimuth, min(max(elevation, 25.0), 80.0)
+
+
+def subsample(n: int, limit: int, seed: int = 0) -> np.ndarray:
+    """Sorted indices of at most ``limit`` of ``n`` rows, chosen uniformly at random."""
+    if n <= limit:
+        return np.arange(n)
+    return np.sort(np.random.default_rng(seed).choice(n, size=limit, replace=False))
+
+
+def height_colors(heights: np.ndarray) -> np.ndarray:
+    """(n, 3) RGB in [0, 1] of ``heights (n,)`` (metres) on a blue-to-yellow ramp, robust to outliers."""
+    if len(heights) == 0:
+        return np.zeros((0, 3))
+    lo, hi = np.percentile(heights, [2, 98])
+    t = np.clip((heights - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
+    stops = np.array([[0.27, 0.0, 0.33], [0.23, 0.32, 0.55], [0.13, 0.57, 0.55], [0.37, 0.79, 0.38], [0.99, 0.91, 0.14]])
+    pos = t * (len(stops) - 1)
+    i = np.minimum(pos.astype(int), len(stops) - 2)
+    f = (pos - i)[:, None]
+    return stops[i] * (1 - f) + stops[i + 1] * f
+
+
+def _cloud_fields(cloud) -> dict:
+    if cloud is None:
+        return {}
+    return {"points_world": np.asarray(cloud.points_world, dtype=float), "colors": cloud.colors,
+            "normals_world": cloud.normals_world}
+
+
+def _camera(position) -> "np.ndarray | None":
+    if position is None:
+        return None
+    p = np.asarray(position, dtype=float).reshape(3)
+    return p if np.all(np.isfinite(p)) else None
+
+
+def _poses(poses: list, source: str, what: str) -> np.ndarray:
+    try:
+        T = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+    except (TypeError, ValueError):
+        raise InputError(f"{source}: every entry of '{what}' needs a 4x4 'pose'") from None
+    if not np.all(np.isfinite(T)):
+        raise InputError(f"{source}: a pose in '{what}' contains NaN or inf")
+    return T
+
+
+def _numbers(values, source: str, what: str) -> np.ndarray:
+    try:
+        a = np.asarray(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{source}: '{what}' must be numbers") from None
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{source}: '{what}' contains NaN or inf")
+    return a
