@@ -169,7 +169,7 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
                     status[i, j, k] = 5
                     continue
                 status[i, j, k] = 0
-                score[i, j, k] = (sum_l + sum_r) / (nl + nr)
+                score[i, j, k] = 0.5 * (sum_l / nl + sum_r / nr)
 
 
 @njit(parallel=True, cache=True)

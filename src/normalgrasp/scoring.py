@@ -4,8 +4,9 @@ For a point p touched by a pad with outward surface normal ``n_p`` and the pad's
 ``n_g`` (pointing from the pad towards the grasp centre, so opposite to a matching surface),
 the matching error is ``eps = n_p + n_g`` and the point's similarity is the Gaussian density
 ratio ``S = phi(eps; 0, I) / phi(0; 0, I) = exp(-|eps|^2 / 2)``: 1 for a perfect match, exp(-2)
-~ 0.135 for a surface facing the wrong way. The candidate's score is the mean of S over the
-contact points of both pads. In the gripper frame the left pad's normal is +x and the right
+~ 0.135 for a surface facing the wrong way. The candidate's score is the mean of S over each
+pad's contact points, averaged over the two pads (each pad weighs the same, however many points
+it touches: a pad resting on three stray points cannot hide behind a well-matched one). In the gripper frame the left pad's normal is +x and the right
 pad's -x (thesis: the normal is the difference of the two finger boxes' centres).
 
 The compiled detector uses the closed form ``exp(-(1 + n_p . n_g))`` for unit vectors
@@ -35,6 +36,8 @@ def similarity(normals_world: np.ndarray, finger_normal_world: np.ndarray) -> np
 
 
 def grasp_score(left_normals_world: np.ndarray, right_normals_world: np.ndarray, closing_world: np.ndarray) -> float:
-    """Mean similarity over both pads' contact points; the left pad's normal is +closing."""
-    s = np.concatenate([similarity(left_normals_world, closing_world), similarity(right_normals_world, -closing_world)])
-    return float(s.mean())
+    """Mean similarity of each pad's contact points, averaged over the two pads; the left pad's
+    normal is +closing, the right pad's -closing."""
+    left = similarity(left_normals_world, closing_world).mean()
+    right = similarity(right_normals_world, -closing_world).mean()
+    return float(0.5 * (left + right))

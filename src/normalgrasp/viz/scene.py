@@ -37,6 +37,7 @@ class Scene:
         rejected_reasons : r strings
     plane : (4,) table plane [a, b, c, d] with unit normal (a, b, c) pointing up, or None
     camera_position_world : (3,) the sensor's position, or None
+    reason : why there is no grasp, or None
     points_world : (n, 3) or None; colors : (n, 3) in [0, 1] or None; normals_world : (n, 3) or None
     """
 
@@ -52,6 +53,7 @@ class Scene:
     rejected_reasons: tuple
     plane: "np.ndarray | None" = None
     camera_position_world: "np.ndarray | None" = None
+    reason: "str | None" = None
     points_world: "np.ndarray | None" = None
     colors: "np.ndarray | None" = None
     normals_world: "np.ndarray | None" = None
@@ -88,6 +90,7 @@ def scene_from_result(result, cloud=None) -> Scene:
         rejected_reasons=tuple(str(r) for r in rej.get("reasons", ()))[:n_rej],
         plane=None if result.plane is None else np.asarray(result.plane, dtype=float),
         camera_position_world=_camera(result.camera_position_world),
+        reason=result.reason,
         **_cloud_fields(cloud),
     )
 
@@ -148,6 +151,7 @@ def scene_from_dict(data: dict, cloud=None, source: str = "grasps.json") -> Scen
         rejected_reasons=tuple(str(r) for r in rej.get("reasons", ["rejected"] * n_rej)),
         plane=None if plane is None else _numbers(plane, source, "table_plane"),
         camera_position_world=_camera(meta.get("camera_position")),
+        reason=data.get("reason"),
         **_cloud_fields(cloud),
     )
 

@@ -1,0 +1,112 @@
+"""Grasp planners run through the same trials: ``normalgrasp`` (the detector) and ``random``.
+
+``random`` is the baseline: grasp centres at random points of the sensed cloud above the table,
+uniformly random orientations, the opening at its maximum; a pose is kept only if none of the
+hand's boxes (at that opening) holds a cloud point or reaches below the table. It knows where
+the table is (z = 0), which the detector has to estimate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import DetectorConfig
+from ..errors import ConfigError
+from ..frames import transform_points
+from .sensor import SensedCloud
+
+PLANNERS = ("normalgrasp", "random")
+RANDOM_TRIES = 4000  # candidate poses drawn per plan by the random planner
+OBJECT_HEIGHT = 0.01  # the random planner treats points this high above the table as the object, m
+TABLE_CLEARANCE = 0.005  # m, the random planner's hand boxes must stay this high above the table
+HAND_REACH = 0.3  # m, cloud points farther than this from the object cannot touch the hand
+CORNERS = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
+
+
+@dataclass
+class Plan:
+    """Ranked grasps in the world frame: ``grasps2world (k, 4, 4)``, ``openings (k,)`` m,
+    ``scores (k,)`` (NaN for the random planner), ``bands``, ``reason`` when none, ``seconds``."""
+
+    grasps2world: np.ndarray
+    openings: np.ndarray
+    scores: np.ndarray
+    bands: list
+    reason: "str | None"
+    seconds: float
+
+    def __len__(self) -> int:
+        return len(self.openings)
+
+
+def plan(planner: str, cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.random.Generator) -> Plan:
+    """Up to ``count`` grasps on ``cloud`` from ``planner`` (see :data:`PLANNERS`)."""
+    if planner == "normalgrasp":
+        return _detector(cloud, config, count)
+    if planner == "random":
+        return _random(cloud, config, count, rng)
+    raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}, got '{planner}'")
+
+
+def _detector(cloud: SensedCloud, config: DetectorConfig, count: int) -> Plan:
+    from ..pipeline import detect
+
+    if config.ranking.top_k < count:
+        config = config.replace(ranking={"top_k": count})
+    t0 = time.perf_counter()
+    result = detect(cloud.points_camera, config=config, camera2world=cloud.camera2world)
+    seconds = time.perf_counter() - t0
+    k = min(count, len(result))
+    return Plan(result.grasps2world[:k], result.openings[:k], result.scores[:k], result.bands[:k], result.reason, seconds)
+
+
+def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.random.Generator) -> Plan:
+    t0 = time.perf_counter()
+    g = config.gripper
+    points = cloud.points_world
+    candidates = points[points[:, 2] > OBJECT_HEIGHT]
+    if not len(candidates):
+        return Plan(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0), [], "random: no point above the table", time.perf_counter() - t0)
+    centres = candidates[rng.integers(len(candidates), size=RANDOM_TRIES)]
+    rotations = _random_rotations(RANDOM_TRIES, rng)
+    boxes = g.boxes(g.max_opening)
+    near = points[np.linalg.norm(points - candidates.mean(axis=0), axis=1) < HAND_REACH]
+    kept = []
+    for i in range(RANDOM_TRIES):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = rotations[i], centres[i]
+        if _hand_free(T, near, boxes):
+            kept.append(T)
+            if len(kept) == count:
+                break
+    seconds = time.perf_counter() - t0
+    n = len(kept)
+    grasps = np.array(kept) if n else np.zeros((0, 4, 4))
+    reason = None if n else f"random: none of {RANDOM_TRIES} random poses is collision-free"
+    return Plan(grasps, np.full(n, g.max_opening), np.full(n, np.nan), ["random"] * n, reason, seconds)
+
+
+def _hand_free(gripper2world: np.ndarray, points_world: np.ndarray, boxes: dict) -> bool:
+    for centre, size in boxes.values():
+        if np.any(transform_points(gripper2world, centre + 0.5 * size * CORNERS)[:, 2] < TABLE_CLEARANCE):
+            return False
+    local = transform_points(np.linalg.inv(gripper2world), points_world)
+    for centre, size in boxes.values():
+        if np.any(np.all(np.abs(local - centre) <= 0.5 * size, axis=1)):
+            return False
+    return True
+
+
+def _random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Uniform random rotation matrices ``(n, 3, 3)`` from normalised Gaussian quaternions (w, x, y, z)."""
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], axis=1)

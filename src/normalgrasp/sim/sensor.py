@@ -1,0 +1,173 @@
+"""A virtual depth camera like a Kinect v2, ray cast with Open3D.
+
+Camera frame: OpenCV convention (x right, y down, z forward), metres. The camera stands
+``distance`` from the object's centre, ``elevation`` above the horizontal and ``azimuth`` around
+the front direction (world -x towards +x), looking at the object.
+
+Noise model (per pixel, along the ray): Gaussian depth noise with standard deviation
+``sigma_1m * (z / 1 m)^2``; pixels are dropped where the ray meets the surface at more than
+``max_incidence`` from its normal (grazing) and where the depth jumps by more than
+``edge_jump`` to a 4-neighbour (depth edges, where a real time-of-flight camera returns mixed pixels).
+
+Modes: ``partial`` is one view; ``complete`` replaces the view's object points by points sampled
+on the whole render mesh surface (``complete_spacing`` apart, same noise at the camera's
+distance), keeping the table points as the camera sees them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..frames import invert_transform, transform_points
+
+MODES = ("partial", "complete")
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Depth camera parameters; pixels, metres, degrees."""
+
+    width: int = 512
+    height: int = 424
+    fx: float = 365.0
+    fy: float = 365.0
+    cx: float = 256.0
+    cy: float = 212.0
+    distance: tuple = (0.7, 1.0)
+    elevation_deg: tuple = (30.0, 60.0)
+    azimuth_deg: tuple = (-45.0, 45.0)
+    sigma_1m: float = 0.0015
+    max_incidence_deg: float = 78.0
+    edge_jump: float = 0.02
+    complete_spacing: float = 0.003
+    complete_max_points: int = 30_000
+
+    def __post_init__(self):
+        if self.width < 8 or self.height < 8 or self.fx <= 0 or self.fy <= 0:
+            raise ConfigError("sensor width/height must be >= 8 px and fx, fy > 0")
+        if not 0 < self.distance[0] <= self.distance[1]:
+            raise ConfigError(f"sensor distance must be an increasing pair of positive metres, got {self.distance}")
+
+    @property
+    def intrinsic(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+
+@dataclass
+class SensedCloud:
+    """A sensed cloud.
+
+    points_camera : (n, 3) float, metres, camera frame.
+    camera2world : (4, 4).
+    object_mask : (n,) bool, True where the point comes from the object (ground truth, for reports).
+    """
+
+    points_camera: np.ndarray
+    camera2world: np.ndarray
+    object_mask: np.ndarray
+    mode: str
+
+    @property
+    def points_world(self) -> np.ndarray:
+        return transform_points(self.camera2world, self.points_camera)
+
+
+def look_at(eye_world: np.ndarray, target_world: np.ndarray) -> np.ndarray:
+    """``camera2world (4, 4)`` of a camera at ``eye_world`` looking at ``target_world`` with world z up."""
+    f = target_world - eye_world
+    f = f / np.linalg.norm(f)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([r, np.cross(f, r), f])
+    T[:3, 3] = eye_world
+    return T
+
+
+def random_camera(target_world: np.ndarray, params: SensorParams, rng: np.random.Generator) -> np.ndarray:
+    """``camera2world`` at a random distance, elevation and azimuth in front of ``target_world``."""
+    d = rng.uniform(*params.distance)
+    el = np.radians(rng.uniform(*params.elevation_deg))
+    az = np.radians(rng.uniform(*params.azimuth_deg))
+    offset = d * np.array([-np.cos(el) * np.cos(az), -np.cos(el) * np.sin(az), np.sin(el)])
+    return look_at(target_world + offset, target_world)
+
+
+def _table_mesh(half_extent: tuple):
+    import open3d as o3d
+
+    sx, sy, sz = (2 * h for h in half_extent)
+    box = o3d.geometry.TriangleMesh.create_box(sx, sy, sz)
+    box.translate((-half_extent[0], -half_extent[1], -sz))
+    return o3d.t.geometry.TriangleMesh.from_legacy(box)
+
+
+def sense(render_mesh, object2world: np.ndarray, table_half: tuple, camera2world: np.ndarray, mode: str,
+          params: SensorParams, rng: np.random.Generator) -> SensedCloud:
+    """Ray cast the object's render mesh (a trimesh, object frame) posed at ``object2world`` and the
+    table, add the noise model, and back-project to camera-frame points."""
+    import open3d as o3d
+
+    if mode not in MODES:
+        raise ConfigError(f"sensor mode must be one of {', '.join(MODES)}, got '{mode}'")
+    verts_world = transform_points(object2world, np.asarray(render_mesh.vertices, dtype=float))
+    scene = o3d.t.geometry.RaycastingScene()
+    obj_mesh = o3d.t.geometry.TriangleMesh()
+    obj_mesh.vertex.positions = o3d.core.Tensor(verts_world.astype(np.float32))
+    obj_mesh.triangle.indices = o3d.core.Tensor(np.asarray(render_mesh.faces, dtype=np.int32))
+    obj_id = scene.add_triangles(obj_mesh)
+    scene.add_triangles(_table_mesh(table_half))
+    world2camera = invert_transform(camera2world)
+    rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
+        o3d.core.Tensor(params.intrinsic), o3d.core.Tensor(world2camera), params.width, params.height)
+    hit = scene.cast_rays(rays)
+    r = rays.numpy().reshape(-1, 6)
+    t = hit["t_hit"].numpy().ravel()
+    gid = hit["geometry_ids"].numpy().ravel()
+    normals = hit["primitive_normals"].numpy().reshape(-1, 3)
+    ok = np.isfinite(t)
+    dirs = r[:, 3:] / np.linalg.norm(r[:, 3:], axis=1, keepdims=True)
+    points_world = r[:, :3] + r[:, 3:] * np.where(ok, t, 0)[:, None]
+    points_camera = transform_points(world2camera, points_world)
+    z = np.where(ok, points_camera[:, 2], np.inf)
+    cos_inc = np.abs(np.sum(normals * dirs, axis=1))
+    ok &= cos_inc > np.cos(np.radians(params.max_incidence_deg))
+    depth = z.reshape(params.height, params.width)
+    jump = np.zeros_like(depth, dtype=bool)
+    for axis in (0, 1):
+        with np.errstate(invalid="ignore"):
+            d = np.abs(np.diff(depth, axis=axis))
+        d = np.where(np.isfinite(d), d, np.inf) > params.edge_jump
+        if axis == 0:
+            jump[1:] |= d
+            jump[:-1] |= d
+        else:
+            jump[:, 1:] |= d
+            jump[:, :-1] |= d
+    ok &= ~jump.ravel()
+    pts = points_camera[ok]
+    zn = pts[:, 2]
+    noisy = zn + rng.normal(0.0, params.sigma_1m * zn ** 2)
+    pts = pts * (noisy / zn)[:, None]
+    is_object = gid[ok] == obj_id
+    if mode == "complete":
+        pts, is_object = _complete(render_mesh, object2world, world2camera, pts, is_object, params, rng)
+    return SensedCloud(np.ascontiguousarray(pts), camera2world, is_object, mode)
+
+
+def _complete(render_mesh, object2world, world2camera, pts, is_object, params: SensorParams, rng):
+    """Object points sampled on the whole render mesh surface plus noise; the view's table points kept."""
+    trimesh = __import__("trimesh")
+    area = float(render_mesh.area)
+    count = int(min(params.complete_max_points, max(500, area / params.complete_spacing ** 2)))
+    samples, _ = trimesh.sample.sample_surface(render_mesh, count, seed=int(rng.integers(2**31)))
+    samples_camera = transform_points(world2camera @ object2world, np.asarray(samples, dtype=float))
+    sigma = params.sigma_1m * float(np.median(samples_camera[:, 2])) ** 2
+    samples_camera = samples_camera + rng.normal(0.0, sigma, samples_camera.shape)
+    table = pts[~is_object]
+    out = np.vstack([table, samples_camera])
+    mask = np.r_[np.zeros(len(table), bool), np.ones(len(samples_camera), bool)]
+    return out, mask

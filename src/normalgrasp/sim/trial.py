@@ -1,0 +1,127 @@
+"""One trial of thesis section 4.2: place, sense, plan, then approach, close, lift 5 cm, hold 5 s.
+
+Execution of one grasp ``gripper2world`` with opening ``o``:
+
+1. the hand appears ``approach_distance`` back along the approach axis (z) with the fingers at
+   ``o``; it moves in along z at ``approach_speed``. Any hand-object or hand-table penetration
+   deeper than ``collision_tolerance`` on the way, or at the start, is a *collision on approach*;
+2. the fingers close with their force limit for ``close_time``; an opening below
+   ``min_closed_opening`` or a pad not touching the object is an *empty close*;
+3. the hand lifts ``lift_height`` at ``lift_speed`` and holds still for ``hold_time``;
+4. success: the object's centre of mass ends at least ``success_height`` above its start and
+   both pads still touch it; otherwise the trial is a *slip*.
+
+A trial with no grasp from the planner fails as *no grasp*.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import DetectorConfig
+from .params import SimParams
+from .planners import plan
+from .scene import TABLE_HALF, ObjectAsset, Scene, random_placement
+from .sensor import SensorParams, random_camera, sense
+
+REASONS = ("no grasp", "collision on approach", "empty close", "slip")
+SETTLE_AT_POSE = 0.1  # s the hand rests at the grasp pose before closing
+
+
+@dataclass
+class Outcome:
+    """The result of executing one grasp."""
+
+    success: bool
+    reason: "str | None"
+    lift: float  # object centre-of-mass rise at the end, m
+    opening: float  # finger opening after closing, m
+
+    def to_dict(self) -> dict:
+        return {"success": self.success, "reason": self.reason, "lift": round(self.lift, 5), "closed_opening": round(self.opening, 5)}
+
+
+def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
+    """Run steps 1-4 from the scene's settled state; see the module docstring."""
+    import mujoco
+
+    p, hand, data, model = scene.params, scene.hand, scene.data, scene.model
+    scene.reset()
+    start = data.xipos[scene.body].copy()
+    obstacles = np.concatenate([scene.object_geoms, scene.table_geoms])
+    approach = gripper2world[:3, 2]
+    pre = gripper2world.copy()
+    pre[:3, 3] -= p.approach_distance * approach
+    hand.place(data, pre, opening)
+    mujoco.mj_forward(model, data)
+    if hand.max_penetration(data, obstacles) > p.collision_tolerance:
+        return Outcome(False, "collision on approach", 0.0, hand.opening(data))
+    n = max(1, int(round(p.approach_distance / p.approach_speed / p.timestep)))
+    for i in range(1, n + int(round(SETTLE_AT_POSE / p.timestep)) + 1):
+        hand.move_target(data, pre[:3, 3] + min(1.0, i / n) * p.approach_distance * approach)
+        mujoco.mj_step(model, data)
+        if hand.max_penetration(data, obstacles) > p.collision_tolerance:
+            return Outcome(False, "collision on approach", 0.0, hand.opening(data))
+    hand.close(data)
+    scene.step(p.close_time)
+    closed = hand.opening(data)
+    if closed < p.min_closed_opening or not all(hand.pads_touching(data, scene.object_geoms)):
+        return Outcome(False, "empty close", float(data.xipos[scene.body][2] - start[2]), closed)
+    top = data.mocap_pos[hand.mocap].copy()
+    n = max(1, int(round(p.lift_height / p.lift_speed / p.timestep)))
+    for i in range(1, n + 1):
+        hand.move_target(data, top + [0.0, 0.0, p.lift_height * i / n])
+        mujoco.mj_step(model, data)
+    scene.step(p.hold_time)
+    lift = float(data.xipos[scene.body][2] - start[2])
+    held = all(hand.pads_touching(data, scene.object_geoms))
+    ok = held and lift >= p.success_height
+    return Outcome(ok, None if ok else "slip", lift, hand.opening(data))
+
+
+def detector_config(mode: str, config: "DetectorConfig | None" = None) -> DetectorConfig:
+    """The detector configuration of a sensing mode: complete clouds orient normals outward."""
+    config = config or DetectorConfig()
+    return config.replace(normals={"orientation": "outward"}) if mode == "complete" else config
+
+
+def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "normalgrasp", attempts: int = 1,
+              params: SimParams = SimParams(), sensor: SensorParams = SensorParams(),
+              config: "DetectorConfig | None" = None) -> dict:
+    """Place ``obj`` at random (from ``seed``: an int or a SeedSequence), sense it, plan with
+    ``planner`` and execute its top ``attempts`` grasps in turn, resetting the scene each time.
+
+    Returns a JSON-ready dict: ``success``, ``reason`` (None or one of :data:`REASONS`),
+    ``score`` and ``band`` of the last executed grasp, ``planning_seconds``, ``attempts``.
+    """
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    config = detector_config(mode, config)
+    scene = Scene(obj, config.gripper, params)
+    object2world = scene.drop(random_placement(obj, rng))
+    lo, hi = obj.render.bounds
+    centre_world = object2world[:3, :3] @ (0.5 * (lo + hi)) + object2world[:3, 3]
+    camera2world = random_camera(centre_world, sensor, rng)
+    cloud = sense(obj.render, object2world, TABLE_HALF, camera2world, mode, sensor, rng)
+    grasps = plan(planner, cloud, config, attempts, rng)
+    record = {
+        "object": obj.name, "mode": mode, "planner": planner, "success": False, "reason": "no grasp",
+        "score": None, "band": None, "planner_reason": grasps.reason, "planning_seconds": round(grasps.seconds, 4),
+        "points": int(len(cloud.points_camera)), "object_points": int(cloud.object_mask.sum()),
+        "object2world": np.round(object2world, 6).tolist(), "camera2world": np.round(camera2world, 6).tolist(),
+        "attempts": [],
+    }
+    for r in range(min(attempts, len(grasps))):
+        outcome = execute(scene, grasps.grasps2world[r], float(grasps.openings[r]))
+        score = float(grasps.scores[r])
+        record["attempts"].append({"rank": r + 1, "score": None if np.isnan(score) else round(score, 4),
+                                   "band": grasps.bands[r], **outcome.to_dict()})
+        record.update(success=outcome.success, reason=outcome.reason, score=record["attempts"][-1]["score"],
+                      band=grasps.bands[r])
+        if outcome.success:
+            break
+    record["seconds"] = round(time.perf_counter() - t0, 3)
+    return record

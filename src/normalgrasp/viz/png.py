@@ -1,0 +1,125 @@
+"""A still PNG of a :class:`~.scene.Scene`, rendered without a display (matplotlib Agg).
+
+The camera looks at the grasps from the sensor's side, in the view frame of
+:func:`~.scene.world2view` (z up along the table normal). Points within the framed volume
+are drawn, then the grippers as shaded boxes coloured by their band, far ones first.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from ..errors import InputError, require
+from ..io import write_atomic
+from ..ranking import BANDS
+from .scene import BOX_FACES, Scene, box_corners, height_colors, subsample, view_direction, world2view
+
+MAX_POINTS = 40_000
+FRAME_MARGIN = 1.15
+MIN_HALF_EXTENT_M = 0.06
+
+
+def write_png(scene: Scene, path, size_px: tuple = (1200, 900), max_points: int = MAX_POINTS) -> None:
+    """Write a still image of ``scene`` to ``path`` (atomically).
+
+    size_px : (width, height) in pixels; max_points : points drawn at most.
+    """
+    if len(size_px) != 2 or min(size_px) < 100:
+        raise InputError(f"size_px must be (width, height) of at least 100 pixels, got {size_px!r}")
+    data = png_bytes(scene, size_px, max_points)
+    write_atomic(path, lambda f: f.write(data))
+
+
+def png_bytes(scene: Scene, size_px: tuple = (1200, 900), max_points: int = MAX_POINTS) -> bytes:
+    """The PNG image of ``scene`` as bytes; see :func:`write_png`."""
+    require("matplotlib", "viz")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    dpi = 100
+    fig = Figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi, facecolor="white")
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 0.94), projection="3d")
+    ax.computed_zorder = False
+    to_view = world2view(scene)
+    R, t = to_view[:3, :3], to_view[:3, 3]
+
+    corners = box_corners(scene.gripper, scene.grasps2world, scene.openings) @ R.T + t  # (k, 5, 8, 3)
+    lo, hi = _frame(scene, corners, R, t)
+    if scene.points_world is not None and len(scene.points_world):
+        xyz = scene.points_world @ R.T + t
+        inside = np.flatnonzero(np.all((xyz >= lo) & (xyz <= hi), axis=1))
+        inside = inside[subsample(len(inside), max_points)]
+        rgb = np.asarray(scene.colors)[inside] if scene.colors is not None else height_colors(xyz[inside, 2])
+        ax.scatter(*xyz[inside].T, c=rgb, s=2.0, marker=".", linewidths=0, depthshade=False, zorder=1)
+
+    azimuth, elevation = view_direction(scene, to_view)
+    light = _unit([np.cos(np.radians(elevation)) * np.cos(np.radians(azimuth)),
+                   np.cos(np.radians(elevation)) * np.sin(np.radians(azimuth)), np.sin(np.radians(elevation))])
+    eye_side = light.copy()
+    light = _unit(light + np.array([0.0, 0.0, 0.6]))
+    order = np.argsort([c.reshape(-1, 3).mean(axis=0) @ eye_side for c in corners])  # far grippers first
+    for z, i in enumerate(order):
+        faces, shades = _faces(corners[i], light, eye_side)
+        base = np.array(scene.band_colors[i])
+        colors = np.clip(base[None, :] * shades[:, None], 0, 1)
+        poly = Poly3DCollection(faces, facecolors=colors, edgecolors=(0.1, 0.1, 0.1, 0.6), linewidths=0.4,
+                                alpha=0.9, zorder=2 + z)
+        ax.add_collection3d(poly)
+
+    ax.set_xlim(lo[0], hi[0]); ax.set_ylim(lo[1], hi[1]); ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(hi - lo)
+    ax.view_init(elev=elevation, azim=azimuth)
+    ax.set_axis_off()
+    n = len(scene.scores)
+    title = f"{scene.title}: {n} grasp{'s' if n != 1 else ''}" if n else f"{scene.title}: no grasp ({scene.reason})"
+    fig.suptitle(title, fontsize=14, y=0.98)
+    present = set(scene.bands)
+    handles = [Patch(facecolor=rgb, edgecolor="0.2", label=f"{name} ({sum(b == name for b in scene.bands)})")
+               for _, name, rgb in BANDS if name in present]
+    if handles:
+        fig.legend(handles=handles, loc="lower left", frameon=False, fontsize=11)
+    fig.text(0.99, 0.01, f"frame: {(hi - lo)[0] * 100:.0f} x {(hi - lo)[1] * 100:.0f} x {(hi - lo)[2] * 100:.0f} cm",
+             ha="right", va="bottom", fontsize=9, color="0.4")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, facecolor="white")
+    return buf.getvalue()
+
+
+def _frame(scene: Scene, corners_view: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper (3,) corners of the framed volume in the view frame, metres: the
+    grippers' extent (else the cloud's 2-98 percentiles), with a margin, at least 12 cm wide."""
+    if corners_view.size:
+        pts = corners_view.reshape(-1, 3)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+    elif scene.points_world is not None and len(scene.points_world):
+        lo, hi = np.percentile(scene.points_world @ R.T + t, [2, 98], axis=0)
+    else:
+        lo, hi = -np.full(3, MIN_HALF_EXTENT_M), np.full(3, MIN_HALF_EXTENT_M)
+    centre = 0.5 * (lo + hi)
+    half = np.maximum(0.5 * (hi - lo) * FRAME_MARGIN, MIN_HALF_EXTENT_M)
+    return centre - half, centre + half
+
+
+def _faces(corners: np.ndarray, light: np.ndarray, eye_side: np.ndarray) -> tuple[list, np.ndarray]:
+    """The faces of five boxes ``corners (5, 8, 3)`` that face ``eye_side`` (3,), and their
+    Lambert shade (in [0.35, 1]) under ``light`` (3,), both unit vectors in the view frame."""
+    faces, shades = [], []
+    for box in corners:
+        for face in BOX_FACES:
+            quad = box[list(face)]
+            normal = _unit(np.cross(quad[1] - quad[0], quad[2] - quad[0]))
+            if normal @ eye_side < -0.05:
+                continue
+            faces.append(quad)
+            shades.append(0.35 + 0.65 * max(0.0, float(normal @ light)))
+    return faces, np.array(shades)
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)

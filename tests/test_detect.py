@@ -1,0 +1,174 @@
+"""Known-answer tests of the detector on synthetic scenes."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from conftest import random_rigid
+
+from normalgrasp import detect, scenes
+from normalgrasp.collision import above_plane, count_points_in_hand, hand_boxes
+from normalgrasp.config import DetectorConfig
+from normalgrasp.frames import grasps2world_from_axes
+from normalgrasp.preprocess import Plane
+from normalgrasp.spatial import build_grid
+
+VIEW = [0.5, 0.0, 0.6]
+
+
+def box_result(size=(0.05, 0.07, 0.10), **kw):
+    points, normals = scenes.box_on_table(size)
+    return detect(points, normals, viewpoint_world=VIEW, **kw)
+
+
+def test_box_grasped_across_parallel_faces_with_its_thickness():
+    result = box_result()
+    assert len(result) == 10
+    closing = result.grasps2world[:, :3, 0]
+    # closing axis along the box's x (5 cm) or y (7 cm) faces, width at contact = that thickness
+    along_x = np.abs(closing[:, 0]) > 0.99
+    along_y = np.abs(closing[:, 1]) > 0.99
+    assert np.all(along_x | along_y)
+    assert np.all(np.abs(result.widths[along_x] - 0.05) < 0.005)
+    assert np.all(np.abs(result.widths[along_y] - 0.07) < 0.005)
+    assert result.scores[0] > 0.9 and np.all(result.scores > 0.9)
+    # contacts lie on the two faces, the centre between them
+    contacts = result.contacts_world
+    mid = contacts.mean(axis=1)
+    assert np.allclose(mid, result.grasps2world[:, :3, 3], atol=0.003)
+    assert np.allclose(np.linalg.norm(contacts[:, 1] - contacts[:, 0], axis=1), result.widths, atol=0.004)
+
+
+def test_single_view_can_with_estimated_normals_is_grasped_across_its_diameter():
+    import open3d as o3d
+
+    can = o3d.geometry.TriangleMesh.create_cylinder(0.035, 0.12, resolution=96).translate((0.0, 0.0, 0.06))
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at([0.6, 0.0, 0.45], [0.0, 0.0, 0.06])
+    points = scenes.render_depth([can, table], camera2world, noise_at_1m=0.001, rng=0)
+    result = detect(points, camera2world=camera2world)
+    assert len(result) == 10
+    # one view never shows both ends of a diameter: the far pad's observed points are the cap's
+    # far rim, whose normals face up, so the score is mid-range, not > 0.9 (docs/method.md)
+    assert result.scores[0] > 0.6
+    top = result.grasps2world[0]
+    assert abs(result.widths[0] - 0.07) < 0.005
+    assert abs(top[2, 0]) < 0.3  # closes roughly horizontally, across the can
+    assert np.linalg.norm(top[:2, 3]) < 0.015  # centred on its axis
+    assert 0.01 < top[2, 3] < 0.12
+
+
+def test_plane_alone_gives_no_grasp_and_says_why():
+    points, normals = scenes.plane_surface(0.4, 0.004)
+    result = detect(points, normals, viewpoint_world=VIEW)
+    assert len(result) == 0
+    assert "no object" in result.reason and "table" in result.reason
+
+
+def test_rigid_motion_moves_the_grasps(rng):
+    points, normals = scenes.box_on_table((0.05, 0.07, 0.10), spacing=0.003)
+    points = points + rng.normal(0, 0.0003, points.shape)  # no exact ties for the samplers and ranking to break
+    normals = normals + rng.normal(0, 0.05, normals.shape)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    config = DetectorConfig().replace(sampling={"method": "fps"})
+    a = detect(points, normals, config, viewpoint_world=VIEW)
+    T = random_rigid(rng)
+    b = detect(points @ T[:3, :3].T + T[:3, 3], normals @ T[:3, :3].T, config, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
+    assert len(a) == len(b) == 10
+    assert np.allclose(a.scores, b.scores, atol=1e-6)
+    assert np.allclose(a.widths, b.widths, atol=1e-6)
+    assert np.allclose(T @ a.grasps2world, b.grasps2world, atol=1e-3)  # the RANSAC plane (up axis) differs in the last digits
+
+
+def test_box_wider_than_opening_has_no_grasp_across_that_axis():
+    result = box_result((0.04, 0.14, 0.08))
+    assert len(result) > 0
+    closing = result.grasps2world[:, :3, 0]
+    assert np.all(np.abs(closing[:, 1]) < 0.5)  # never across the 14 cm
+    assert np.all(result.widths <= DetectorConfig().gripper.max_opening)
+    assert np.all(np.abs(result.widths - 0.04) < 0.005)
+
+
+def test_collision_tolerance_rejects_more_than_three_points_in_the_palm():
+    config = DetectorConfig()
+    g, p = config.gripper, config.collision
+    pose = grasps2world_from_axes([[0.0, 0.0, 0.3]], [[1.0, 0.0, 0.0]], [[0.0, 0.0, -1.0]])
+    widths, openings = np.array([0.05]), np.array([0.07])
+    centres, halves = hand_boxes(g, widths, openings, p)
+    palm_centre_world = pose[0, :3, :3] @ centres[0, 0] + pose[0, :3, 3]
+    base = np.array([[0.5, 0.5, 0.5], [-0.5, 0.4, 0.5]])  # far away, outside
+
+    def count(n_inside):
+        pts = np.concatenate([base, palm_centre_world + 0.001 * np.arange(n_inside)[:, None]])
+        return count_points_in_hand(pts, build_grid(pts, 0.01), pose, centres, halves, p.max_points)[0]
+
+    assert count(3) == 3 and count(3) <= p.max_points  # the thesis's tolerance: 3 points are allowed
+    assert count(4) > p.max_points
+
+
+def test_plane_constraint_rejects_a_finger_below_the_table():
+    config = DetectorConfig()
+    g, p = config.gripper, config.collision
+    table = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    widths, openings = np.array([0.03, 0.03]), np.array([0.05, 0.05])
+    centres, halves = hand_boxes(g, widths, openings, p)
+    # from above with the pads 2 cm up: fingertips at 2 cm - 8.75 mm, clear. From the side 1 cm up: the palm dips below.
+    poses = grasps2world_from_axes([[0, 0, 0.02], [0, 0, 0.01]], [[1, 0, 0], [1, 0, 0]], [[0, 0, -1], [0, 1, 0]])
+    ok = above_plane(poses, centres, halves, table, p.plane_clearance)
+    assert ok.tolist() == [True, False]
+
+
+def test_same_seed_same_output_bytes():
+    a = box_result(config=DetectorConfig(seed=3))
+    b = box_result(config=DetectorConfig(seed=3))
+    assert json.dumps(a.to_dict(timing=False)) == json.dumps(b.to_dict(timing=False))
+
+
+def test_gripper_presets_cap_the_width():
+    from normalgrasp.gripper import load_gripper
+
+    for name in ("franka", "robotiq-2f85"):
+        g = load_gripper(name)
+        result = box_result((0.05, 0.09, 0.10), config=DetectorConfig(gripper=g))
+        assert len(result) > 0
+        assert np.all(result.widths < g.max_opening)
+        assert np.all(np.abs(result.widths - 0.05) < 0.005)  # 9 cm is wider than both
+
+
+def test_fast_path_agrees_with_reference():
+    from scipy.spatial import cKDTree
+
+    from normalgrasp import reference
+    from normalgrasp.contacts import candidates_from_contacts, close_fingers
+    from normalgrasp.sampling import candidate_frames, desired_normals
+
+    config = DetectorConfig()
+    g = config.gripper
+    points, normals = scenes.box_on_table((0.05, 0.07, 0.10), spacing=0.004)
+    rng = np.random.default_rng(1)
+    points = points + rng.normal(0, 0.0003, points.shape)  # no point exactly on a box face
+    pick = rng.choice(np.flatnonzero(points[:, 2] > 0.02), 40, replace=False)
+    samples = points[pick]
+    x, u, v = candidate_frames(desired_normals(cKDTree(points), points, normals, samples, 0.5 * g.pad_width), np.array([0, 0, 1.0]), 12, rng)
+    widths = config.sampling.resolved_widths(g.max_opening)
+    grid = build_grid(points, 0.01)
+    status, lo, hi, score, _, _ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, config.contacts, 12)
+    fast = candidates_from_contacts(status, lo, hi, score, samples, x, u, v, g, config.contacts, 12)
+    table = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    ref = reference.evaluate(points, normals, samples, x, u, v, widths, g, config.contacts, config.collision, table, 12)
+    assert np.array_equal(status.reshape(-1, len(widths)), ref["status"])
+    assert len(fast) == len(ref["scores"]) > 50
+    assert np.allclose(fast.scores, ref["scores"], atol=1e-6)
+    assert np.allclose(fast.grasps2world, ref["grasps2world"], atol=1e-9)
+    centres, halves = hand_boxes(g, fast.widths, fast.openings, config.collision)
+    counts = count_points_in_hand(points, grid, fast.grasps2world, centres, halves, 10**9)
+    assert np.array_equal(counts, ref["hand_points"])
+    assert np.array_equal(above_plane(fast.grasps2world, centres, halves, table, config.collision.plane_clearance), ref["above_plane"])
+
+
+def test_exhaustive_and_lazy_collision_keep_the_same_grasps():
+    lazy = box_result()
+    full = box_result(config=DetectorConfig().replace(collision={"exhaustive": True}))
+    assert np.allclose(lazy.grasps2world, full.grasps2world)
+    assert np.allclose(lazy.scores, full.scores)
