@@ -103,6 +103,44 @@ def run_detect(args) -> int:
     return 0
 
 
+def _add_demo(sub):
+    p = sub.add_parser("demo", help="generate a synthetic tabletop scene and detect grasps on it",
+                       description="Render a synthetic tabletop (a box, a can and a small box on a table, ~240k points, "
+                                   "depth noise) from a virtual camera, save it, and run detect on it.")
+    p.add_argument("-o", "--output", default="demo", help="output folder (default: demo/)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.set_defaults(run=run_demo)
+
+
+def run_demo(args) -> int:
+    import numpy as np
+
+    from .io import write_atomic
+    from .scenes import tabletop
+
+    out = Path(args.output)
+    points_camera, camera2world = tabletop(seed=args.seed)
+    cloud_path, pose_path = out / "tabletop.npy", out / "camera2world.txt"
+    write_atomic(cloud_path, lambda f: np.save(f, points_camera.astype(np.float32)))
+    write_atomic(pose_path, lambda f: np.savetxt(f, camera2world))
+    if not args.quiet:
+        print(f"scene: {len(points_camera)} points -> {cloud_path}, camera pose -> {pose_path}")
+    detect_args = build_parser().parse_args([
+        "detect", str(cloud_path), "--camera-pose", str(pose_path), "-o", str(out / "grasps.json"),
+        "--seed", str(args.seed), *(["--quiet"] if args.quiet else []), *_viz_outputs(out)])
+    return run_detect(detect_args)
+
+
+def _viz_outputs(out: Path) -> list:
+    try:
+        import matplotlib  # noqa: F401
+
+        import normalgrasp.viz  # noqa: F401
+    except ImportError:
+        return []
+    return ["--html", str(out / "view.html"), "--png", str(out / "view.png")]
+
+
 def _add_plugin(sub, name: str, module: str, extra: str, help_text: str):
     """A subcommand whose implementation lives in an optional subpackage with
     ``add_arguments(parser)`` and ``run(args) -> int``."""
@@ -142,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: argparse.ArgumentParser(parents=[common], **kw))
     _add_detect(sub)
+    _add_demo(sub)
     _add_plugin(sub, "view", "normalgrasp.viz.cli", "viz", "view grasps.json as an interactive HTML page or a PNG")
     _add_plugin(sub, "sim", "normalgrasp.sim.cli", "sim", "execute grasps in MuJoCo and measure success")
     return parser

@@ -161,10 +161,16 @@ def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cl
     if suffix in (".ply", ".pcd"):
         points, normals, colors = _read_open3d(path)
     elif suffix in (".xyz", ".xyzn", ".pts", ".txt"):
+        import warnings
+
         try:
-            data = np.loadtxt(path, ndmin=2, comments="#")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # an empty file warns; it is reported below
+                data = np.loadtxt(path, ndmin=2, comments="#")
         except ValueError as exc:
             raise InputError(f"input '{path}' is not a table of numbers ({str(exc).splitlines()[0]})") from None
+        if data.size == 0:
+            raise InputError(f"input '{path}': the cloud is empty")
         if data.shape[1] < 3:
             raise InputError(f"input '{path}' needs at least 3 columns (x y z), got {data.shape[1]}")
         points = data[:, :6] if data.shape[1] >= 6 else data[:, :3]

@@ -44,7 +44,7 @@ def hand_xml(gripper: GripperGeometry, params: SimParams) -> dict:
         fingers.append(
             f'<body name="finger_{side}" gravcomp="1">'
             f'<joint name="finger_{side}" type="slide" axis="{_v([sign, 0, 0])}" range="0 {0.5 * gripper.max_opening:.6g}" '
-            f'damping="{p.finger_damping}"/>'
+            f'damping="{p.finger_damping}" solreflimit="{_v(p.limit_solref)}"/>'
             f'<geom name="finger_{side}" type="box" pos="{_v(fc)}" size="{_v(0.5 * fs)}" mass="{0.5 * p.finger_mass}" '
             f'friction="{friction}" rgba="0.3 0.3 0.35 1"/>'
             f'<geom name="pad_{side}" type="box" pos="{_v(pc)}" size="{_v(0.5 * ps)}" mass="{0.5 * p.finger_mass}" '
@@ -115,14 +115,21 @@ class Hand:
         """Command the fingers past closed so that the actuator presses with its force limit."""
         data.ctrl[self.actuator] = -0.5 * self.gripper.max_opening
 
-    def max_penetration(self, data, others: np.ndarray) -> float:
-        """Deepest penetration (m, >= 0) between any hand geom and any geom id in ``others``."""
+    def deepest_contact(self, data, others: np.ndarray) -> tuple:
+        """``(depth m >= 0, hand geom id, other geom id)`` of the deepest contact between a hand geom
+        and a geom id in ``others``; ``(0.0, -1, -1)`` when there is none."""
         n = data.ncon
         if n == 0:
-            return 0.0
+            return 0.0, -1, -1
         g1, g2, dist = data.contact.geom1[:n], data.contact.geom2[:n], data.contact.dist[:n]
-        hit = (np.isin(g1, self.geoms) & np.isin(g2, others)) | (np.isin(g2, self.geoms) & np.isin(g1, others))
-        return float(max(0.0, -dist[hit].min())) if hit.any() else 0.0
+        a = np.isin(g1, self.geoms) & np.isin(g2, others)
+        b = np.isin(g2, self.geoms) & np.isin(g1, others)
+        hit = np.flatnonzero(a | b)
+        if not len(hit):
+            return 0.0, -1, -1
+        k = hit[np.argmin(dist[hit])]
+        mine, other = (g1[k], g2[k]) if a[k] else (g2[k], g1[k])
+        return float(max(0.0, -dist[k])), int(mine), int(other)
 
     def pads_touching(self, data, others: np.ndarray) -> list:
         """For each pad, whether it is in contact with any geom id in ``others``."""

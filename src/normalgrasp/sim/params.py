@@ -31,6 +31,7 @@ class SimParams:
     finger_mass, palm_mass : masses of one finger (body + pad) and of the palm, kg.
     default_density : density used when an object has no listed mass, kg/m^3.
     weld_solref : time constant and damping ratio of the hand-to-mocap weld.
+    limit_solref : the same for the finger joints' limits (fully open, fully closed).
     settle_time : time the dropped object settles before sensing, s.
     approach_distance : the hand starts this far back along the approach axis, m.
     approach_speed : m/s.
@@ -61,6 +62,7 @@ class SimParams:
     palm_mass: float = 0.7
     default_density: float = 500.0
     weld_solref: tuple = (0.01, 1.0)
+    limit_solref: tuple = (0.005, 1.0)
     settle_time: float = 1.0
     approach_distance: float = 0.10
     approach_speed: float = 0.2
@@ -73,7 +75,8 @@ class SimParams:
     success_height: float = 0.045
 
     def __post_init__(self):
-        object.__setattr__(self, "weld_solref", tuple(float(v) for v in self.weld_solref))
+        for name in ("weld_solref", "limit_solref"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, (int, float)) and not isinstance(v, bool):
@@ -81,8 +84,9 @@ class SimParams:
                     raise ConfigError(f"sim.{f.name} must be a finite number >= 0, got {v!r}")
         if not 0 < self.timestep <= 0.01:
             raise ConfigError(f"sim.timestep must be in (0, 0.01] s, got {self.timestep}")
-        if self.weld_solref[0] < 2 * self.timestep:
-            raise ConfigError(f"sim.weld_solref time constant must be >= 2 timestep, got {self.weld_solref[0]}")
+        for name in ("weld_solref", "limit_solref"):
+            if getattr(self, name)[0] < 2 * self.timestep:
+                raise ConfigError(f"sim.{name} time constant must be >= 2 timestep, got {getattr(self, name)[0]}")
         if self.condim not in (1, 3, 4, 6):
             raise ConfigError(f"sim.condim must be 1, 3, 4 or 6, got {self.condim}")
         if self.success_height > self.lift_height:

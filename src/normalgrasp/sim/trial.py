@@ -39,9 +39,11 @@ class Outcome:
     reason: "str | None"
     lift: float  # object centre-of-mass rise at the end, m
     opening: float  # finger opening after closing, m
+    detail: str = ""
 
     def to_dict(self) -> dict:
-        return {"success": self.success, "reason": self.reason, "lift": round(self.lift, 5), "closed_opening": round(self.opening, 5)}
+        return {"success": self.success, "reason": self.reason, "lift": round(self.lift, 5),
+                "closed_opening": round(self.opening, 5), "detail": self.detail}
 
 
 def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
@@ -57,14 +59,18 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
     pre[:3, 3] -= p.approach_distance * approach
     hand.place(data, pre, opening)
     mujoco.mj_forward(model, data)
-    if hand.max_penetration(data, obstacles) > p.collision_tolerance:
-        return Outcome(False, "collision on approach", 0.0, hand.opening(data))
     n = max(1, int(round(p.approach_distance / p.approach_speed / p.timestep)))
-    for i in range(1, n + int(round(SETTLE_AT_POSE / p.timestep)) + 1):
-        hand.move_target(data, pre[:3, 3] + min(1.0, i / n) * p.approach_distance * approach)
-        mujoco.mj_step(model, data)
-        if hand.max_penetration(data, obstacles) > p.collision_tolerance:
-            return Outcome(False, "collision on approach", 0.0, hand.opening(data))
+    for i in range(n + int(round(SETTLE_AT_POSE / p.timestep)) + 1):
+        if i:
+            hand.move_target(data, pre[:3, 3] + min(1.0, i / n) * p.approach_distance * approach)
+            mujoco.mj_step(model, data)
+        depth, mine, other = hand.deepest_contact(data, obstacles)
+        if depth > p.collision_tolerance:
+            name = lambda g: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
+            where = "table" if other in scene.table_geoms else "object"
+            detail = (f"{name(mine)} hits the {where} ({1000 * depth:.1f} mm) "
+                      f"{1000 * p.approach_distance * (1 - min(1.0, i / n)):.0f} mm before the grasp pose")
+            return Outcome(False, "collision on approach", 0.0, hand.opening(data), detail)
     hand.close(data)
     scene.step(p.close_time)
     closed = hand.opening(data)

@@ -27,7 +27,8 @@ from .scene import REASON_COLORS, Scene, box_corners, height_colors, subsample, 
 MAX_POINTS = 60_000
 MAX_NORMALS = 4_000
 NORMAL_LENGTH_M = 0.01
-PLANE_MARGIN_M = 0.05
+PLANE_MARGIN_M = 0.03
+PLANE_BAND_M = 0.01
 
 
 def write_html(scene: Scene, path, max_points: int = MAX_POINTS) -> None:
@@ -124,15 +125,17 @@ def points_xyz(points: dict) -> np.ndarray:
 
 def _plane_quad(scene: Scene, to_view: np.ndarray, points: "dict | None", radius: float) -> "list | None":
     """(4, 3) corners of the table quad in the view frame (m), 1 mm below the plane so points
-    on it stay in front: the cloud's extent plus a margin, else the grasps' extent."""
+    on it stay in front: the extent of the points on the table plus a margin, else 3 grasp radii."""
     if scene.plane is None:
         return None
     n = scene.plane[:3]
     norm = np.linalg.norm(n)
     origin_world = -to_view[:3, :3].T @ to_view[:3, 3]
     z = -(n @ origin_world + scene.plane[3]) / norm - 0.001
-    if points:
-        lo, hi = np.percentile(points_xyz(points)[:, :2], [1, 99], axis=0)
+    xyz = points_xyz(points) if points else np.zeros((0, 3))
+    on_plane = xyz[np.abs(xyz[:, 2] - z) < PLANE_BAND_M, :2]
+    if len(on_plane) >= 3:
+        lo, hi = np.percentile(on_plane, [1, 99], axis=0)
         lo, hi = lo - PLANE_MARGIN_M, hi + PLANE_MARGIN_M
     else:
         lo, hi = np.full(2, -1.5 * radius), np.full(2, 1.5 * radius)
@@ -444,7 +447,7 @@ _SCRIPT = r"""
 
   // --- side panel
   document.getElementById("ng-title").textContent = D.title;
-  document.getElementById("ng-meta").textContent = D.grasps.length + " grasps, " + D.rejected.length + " rejected shown" +
+  document.getElementById("ng-meta").textContent = D.grasps.length + " grasps, " + D.rejected.length + " rejected candidates" +
     (P ? ", " + P.count.toLocaleString() + " of " + D.pointsTotal.toLocaleString() + " points" : ", no cloud");
   var toggles = document.getElementById("ng-toggles"), boxes = {};
   function addToggle(key, label, enabled) {

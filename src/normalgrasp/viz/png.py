@@ -14,10 +14,12 @@ import numpy as np
 from ..errors import InputError, require
 from ..io import write_atomic
 from ..ranking import BANDS
-from .scene import BOX_FACES, Scene, box_corners, height_colors, subsample, view_direction, world2view
+from .scene import BOX_FACES, BOX_NAMES, Scene, box_corners, height_colors, subsample, view_direction, world2view
 
 MAX_POINTS = 40_000
-FRAME_MARGIN = 1.15
+POINT_SLABS = 12
+BOX_ALPHA = {"palm": 0.25}  # the palms of several grasps would hide the object
+FRAME_MARGIN = 1.6
 MIN_HALF_EXTENT_M = 0.06
 
 
@@ -44,9 +46,12 @@ def png_bytes(scene: Scene, size_px: tuple = (1200, 900), max_points: int = MAX_
     fig = Figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
     ax = fig.add_axes((0, 0, 1, 0.94), projection="3d")
-    ax.computed_zorder = False
     to_view = world2view(scene)
     R, t = to_view[:3, :3], to_view[:3, 3]
+    azimuth, elevation = view_direction(scene, to_view)
+    eye_side = _unit([np.cos(np.radians(elevation)) * np.cos(np.radians(azimuth)),
+                      np.cos(np.radians(elevation)) * np.sin(np.radians(azimuth)), np.sin(np.radians(elevation))])
+    light = _unit(eye_side + np.array([0.0, 0.0, 0.6]))
 
     corners = box_corners(scene.gripper, scene.grasps2world, scene.openings) @ R.T + t  # (k, 5, 8, 3)
     lo, hi = _frame(scene, corners, R, t)
@@ -55,21 +60,19 @@ def png_bytes(scene: Scene, size_px: tuple = (1200, 900), max_points: int = MAX_
         inside = np.flatnonzero(np.all((xyz >= lo) & (xyz <= hi), axis=1))
         inside = inside[subsample(len(inside), max_points)]
         rgb = np.asarray(scene.colors)[inside] if scene.colors is not None else height_colors(xyz[inside, 2])
-        ax.scatter(*xyz[inside].T, c=rgb, s=2.0, marker=".", linewidths=0, depthshade=False, zorder=1)
+        # depth slabs, so that matplotlib's per-collection depth sort puts grippers between them
+        slab = np.digitize(xyz[inside] @ eye_side, np.linspace(*np.percentile(xyz[inside] @ eye_side, [0, 100]), POINT_SLABS + 1)[1:-1])
+        for s in range(POINT_SLABS):
+            m = slab == s
+            ax.scatter(*xyz[inside[m]].T, c=rgb[m], s=5.0, marker=".", linewidths=0, depthshade=False)
 
-    azimuth, elevation = view_direction(scene, to_view)
-    light = _unit([np.cos(np.radians(elevation)) * np.cos(np.radians(azimuth)),
-                   np.cos(np.radians(elevation)) * np.sin(np.radians(azimuth)), np.sin(np.radians(elevation))])
-    eye_side = light.copy()
-    light = _unit(light + np.array([0.0, 0.0, 0.6]))
-    order = np.argsort([c.reshape(-1, 3).mean(axis=0) @ eye_side for c in corners])  # far grippers first
-    for z, i in enumerate(order):
-        faces, shades = _faces(corners[i], light, eye_side)
+    for i in range(len(corners)):
         base = np.array(scene.band_colors[i])
-        colors = np.clip(base[None, :] * shades[:, None], 0, 1)
-        poly = Poly3DCollection(faces, facecolors=colors, edgecolors=(0.1, 0.1, 0.1, 0.6), linewidths=0.4,
-                                alpha=0.9, zorder=2 + z)
-        ax.add_collection3d(poly)
+        for name, box in zip(BOX_NAMES, corners[i]):
+            faces, shades = _faces(box, light, eye_side)
+            colors = np.clip(base[None, :] * shades[:, None], 0, 1)
+            ax.add_collection3d(Poly3DCollection(faces, facecolors=colors, edgecolors=(0.1, 0.1, 0.1, 0.5),
+                                                 linewidths=0.4, alpha=BOX_ALPHA.get(name, 1.0)))
 
     ax.set_xlim(lo[0], hi[0]); ax.set_ylim(lo[1], hi[1]); ax.set_zlim(lo[2], hi[2])
     ax.set_box_aspect(hi - lo)
@@ -92,9 +95,10 @@ def png_bytes(scene: Scene, size_px: tuple = (1200, 900), max_points: int = MAX_
 
 def _frame(scene: Scene, corners_view: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper (3,) corners of the framed volume in the view frame, metres: the
-    grippers' extent (else the cloud's 2-98 percentiles), with a margin, at least 12 cm wide."""
+    extent of the grippers' fingers and pads (else the cloud's 2-98 percentiles), with a
+    margin, at least 12 cm wide. ``corners_view`` : (k, 5, 8, 3), :data:`BOX_NAMES` order."""
     if corners_view.size:
-        pts = corners_view.reshape(-1, 3)
+        pts = corners_view[:, 1:].reshape(-1, 3)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
     elif scene.points_world is not None and len(scene.points_world):
         lo, hi = np.percentile(scene.points_world @ R.T + t, [2, 98], axis=0)
@@ -106,17 +110,16 @@ def _frame(scene: Scene, corners_view: np.ndarray, R: np.ndarray, t: np.ndarray)
 
 
 def _faces(corners: np.ndarray, light: np.ndarray, eye_side: np.ndarray) -> tuple[list, np.ndarray]:
-    """The faces of five boxes ``corners (5, 8, 3)`` that face ``eye_side`` (3,), and their
-    Lambert shade (in [0.35, 1]) under ``light`` (3,), both unit vectors in the view frame."""
+    """The faces of a box ``corners (8, 3)`` that face ``eye_side`` (3,), and their Lambert
+    shade (in [0.35, 1]) under ``light`` (3,), both unit vectors in the view frame."""
     faces, shades = [], []
-    for box in corners:
-        for face in BOX_FACES:
-            quad = box[list(face)]
-            normal = _unit(np.cross(quad[1] - quad[0], quad[2] - quad[0]))
-            if normal @ eye_side < -0.05:
-                continue
-            faces.append(quad)
-            shades.append(0.35 + 0.65 * max(0.0, float(normal @ light)))
+    for face in BOX_FACES:
+        quad = corners[list(face)]
+        normal = _unit(np.cross(quad[1] - quad[0], quad[2] - quad[0]))
+        if normal @ eye_side < -0.05:
+            continue
+        faces.append(quad)
+        shades.append(0.35 + 0.65 * max(0.0, float(normal @ light)))
     return faces, np.array(shades)
 
 

@@ -214,12 +214,13 @@ def subsample(n: int, limit: int, seed: int = 0) -> np.ndarray:
 
 
 def height_colors(heights: np.ndarray) -> np.ndarray:
-    """(n, 3) RGB in [0, 1] of ``heights (n,)`` (metres) on a blue-to-yellow ramp, robust to outliers."""
+    """(n, 3) RGB in [0, 1] of ``heights (n,)`` (metres) on a slate-to-sky-blue ramp (no band
+    colour on it), robust to outliers."""
     if len(heights) == 0:
         return np.zeros((0, 3))
     lo, hi = np.percentile(heights, [2, 98])
     t = np.clip((heights - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
-    stops = np.array([[0.27, 0.0, 0.33], [0.23, 0.32, 0.55], [0.13, 0.57, 0.55], [0.37, 0.79, 0.38], [0.99, 0.91, 0.14]])
+    stops = np.array([[0.30, 0.30, 0.38], [0.22, 0.36, 0.70], [0.25, 0.55, 0.95], [0.55, 0.78, 1.0]])
     pos = t * (len(stops) - 1)
     i = np.minimum(pos.astype(int), len(stops) - 2)
     f = (pos - i)[:, None]

@@ -1,0 +1,123 @@
+"""Bad input: one line on stderr, a non-zero exit, no traceback and no output file."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from normalgrasp import scenes
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "normalgrasp", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.fixture
+def box_file(tmp_path):
+    points, normals = scenes.box_on_table(spacing=0.003)
+    camera = [0.5, 0.0, 0.6]
+    # in the camera frame with the camera at the origin: shift so the camera is at (0, 0, 0)
+    path = tmp_path / "box.npy"
+    np.save(path, np.concatenate([points - camera, normals], axis=1))
+    return path
+
+
+def check_fails(proc, out, *words):
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+    assert not out.exists()
+
+
+def test_detect_writes_grasps_and_a_table(box_file, tmp_path):
+    out = tmp_path / "grasps.json"
+    proc = run("detect", box_file, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert out.exists() and "rank" in proc.stdout
+
+
+def test_graspnet_format(box_file, tmp_path):
+    out = tmp_path / "grasps.npy"
+    assert run("detect", box_file, "-o", out, "--format", "graspnet", "--quiet").returncode == 0
+    array = np.load(out)
+    assert array.shape == (10, 17)
+    R = array[:, 4:13].reshape(-1, 3, 3)
+    assert np.allclose(R @ R.transpose(0, 2, 1), np.eye(3), atol=1e-6)
+    assert np.all(np.abs(array[:, 1] - 0.05) < 0.005) or np.all(array[:, 1] < 0.1)
+
+
+@pytest.mark.parametrize("content,words", [
+    ("", ("empty",)),
+    ("nan nan nan\nnan nan nan\n", ("NaN",)),
+    ("1 2\n3 4\n", ("3 columns",)),
+    ("a b c\n", ("numbers",)),
+])
+def test_bad_text_clouds(tmp_path, content, words):
+    path = tmp_path / "bad.xyz"
+    path.write_text(content)
+    out = tmp_path / "g.json"
+    check_fails(run("detect", path, "-o", out), out, *words)
+
+
+def test_millimetre_cloud_suggests_units(box_file, tmp_path):
+    data = np.load(box_file)
+    mm = tmp_path / "mm.npy"
+    np.save(mm, data[:, :3] * 1000)
+    out = tmp_path / "g.json"
+    check_fails(run("detect", mm, "-o", out), out, "--units mm")
+    assert run("detect", mm, "-o", out, "--units", "mm", "--quiet").returncode == 0
+
+
+def test_truncated_pcd(tmp_path):
+    path = tmp_path / "t.pcd"
+    path.write_text("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 100\nHEIGHT 1\nPOINTS 100\nDATA binary\n")
+    out = tmp_path / "g.json"
+    check_fails(run("detect", path, "-o", out), out, "t.pcd")
+
+
+def test_depth_image_without_intrinsics(tmp_path):
+    path = tmp_path / "depth.npy"
+    np.save(path, np.full((48, 64), 0.8, dtype=np.float32))
+    out = tmp_path / "g.json"
+    check_fails(run("detect", path, "-o", out), out, "--intrinsics")
+
+
+def test_invalid_gripper_file_names_the_field(box_file, tmp_path):
+    gripper = tmp_path / "g.toml"
+    gripper.write_text("max_opening = -0.1\n")
+    out = tmp_path / "g.json"
+    check_fails(run("detect", box_file, "-o", out, "--gripper", gripper), out, "max_opening")
+    gripper.write_text("max_openin = 0.1\n")
+    check_fails(run("detect", box_file, "-o", out, "--gripper", gripper), out, "max_openin")
+
+
+def test_no_plane(tmp_path):
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(5000, 3))
+    sphere = 0.3 * d / np.linalg.norm(d, axis=1, keepdims=True) + [0, 0, 1.0]
+    path = tmp_path / "sphere.npy"
+    np.save(path, sphere)
+    out = tmp_path / "g.json"
+    check_fails(run("detect", path, "-o", out), out, "--no-table")
+
+
+def test_plane_only_is_a_result_with_a_reason(tmp_path):
+    points, _ = scenes.plane_surface(0.4, 0.004)
+    path = tmp_path / "plane.npy"
+    np.save(path, points - [0.5, 0.0, 0.6])
+    out = tmp_path / "g.json"
+    proc = run("detect", path, "-o", out)
+    assert proc.returncode == 5
+    assert "no object" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_missing_input_and_unknown_format(tmp_path):
+    out = tmp_path / "g.json"
+    check_fails(run("detect", tmp_path / "none.pcd", "-o", out), out, "not found")
+    odd = tmp_path / "x.abc"
+    odd.write_text("1 2 3\n")
+    check_fails(run("detect", odd, "-o", out), out, "unknown format")
