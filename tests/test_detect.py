@@ -150,7 +150,7 @@ def test_fast_path_agrees_with_reference():
     points = points + rng.normal(0, 0.0003, points.shape)  # no point exactly on a box face
     pick = rng.choice(np.flatnonzero(points[:, 2] > 0.02), 40, replace=False)
     samples = points[pick]
-    x, u, v = candidate_frames(desired_normals(cKDTree(points), points, normals, samples, 0.5 * g.pad_width), np.array([0, 0, 1.0]), 12, rng)
+    x, u, v = candidate_frames(desired_normals(cKDTree(points), normals, samples, 0.5 * g.pad_width), np.array([0, 0, 1.0]), 12, rng)
     widths = config.sampling.resolved_widths(g.max_opening)
     grid = build_grid(points, 0.01)
     status, lo, hi, score, _, _ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, config.contacts, 12)

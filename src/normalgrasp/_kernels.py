@@ -50,6 +50,18 @@ def _cell_range(lo, hi, origin, cell, dims, d):
     return max(a, 0), min(b, dims[d] - 1)
 
 
+@njit(cache=True, inline="always")
+def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
+    """Is the centre of cell (ci, cj, ck) within sqrt(reach2) of the segment p + s x, s in [-margin, seg - margin]?"""
+    dx = origin[0] + (ci + 0.5) * cell - p[0]
+    dy = origin[1] + (cj + 0.5) * cell - p[1]
+    dz = origin[2] + (ck + 0.5) * cell - p[2]
+    s = dx * x[0] + dy * x[1] + dz * x[2]
+    s = min(max(s, -margin), seg - margin)
+    ex, ey, ez = dx - s * x[0], dy - s * x[1], dz - s * x[2]
+    return ex * ex + ey * ey + ez * ez <= reach2
+
+
 @njit(parallel=True, cache=True)
 def close_fingers(points, normals, origin, cell, dims, start, order,
                   samples, xaxes, uaxes, vaxes, n_rot, widths,
@@ -79,11 +91,16 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
             a = p[d] - margin * x[d]
             b = p[d] + w_max * x[d]
             ranges[d, 0], ranges[d, 1] = _cell_range(min(a, b) - r, max(a, b) + r, origin, cell, dims, d)
+        # visit only the cells whose centre is within r + half a cell diagonal of the closing segment
+        reach2 = (r + 0.8661 * cell) ** 2
+        seg = w_max + margin
         total = 0
         for ci in range(ranges[0, 0], ranges[0, 1] + 1):
             for cj in range(ranges[1, 0], ranges[1, 1] + 1):
-                base = (ci * dims[1] + cj) * dims[2]
-                total += start[base + ranges[2, 1] + 1] - start[base + ranges[2, 0]]
+                for ck in range(ranges[2, 0], ranges[2, 1] + 1):
+                    key = (ci * dims[1] + cj) * dims[2] + ck
+                    if start[key + 1] > start[key] and _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
+                        total += start[key + 1] - start[key]
         ss = np.empty(total)
         aa = np.empty(total)
         bb = np.empty(total)
@@ -91,24 +108,27 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
         n = 0
         for ci in range(ranges[0, 0], ranges[0, 1] + 1):
             for cj in range(ranges[1, 0], ranges[1, 1] + 1):
-                base = (ci * dims[1] + cj) * dims[2]
-                for t in range(start[base + ranges[2, 0]], start[base + ranges[2, 1] + 1]):
-                    q = order[t]
-                    dx = points[q, 0] - p[0]
-                    dy = points[q, 1] - p[1]
-                    dz = points[q, 2] - p[2]
-                    s = dx * x[0] + dy * x[1] + dz * x[2]
-                    if s < -margin or s > w_max:
+                for ck in range(ranges[2, 0], ranges[2, 1] + 1):
+                    key = (ci * dims[1] + cj) * dims[2] + ck
+                    if start[key + 1] == start[key] or not _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
                         continue
-                    a = dx * u[0] + dy * u[1] + dz * u[2]
-                    b = dx * v[0] + dy * v[1] + dz * v[2]
-                    if a * a + b * b > r2:
-                        continue
-                    ss[n] = s
-                    aa[n] = a
-                    bb[n] = b
-                    nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
-                    n += 1
+                    for t in range(start[key], start[key + 1]):
+                        q = order[t]
+                        dx = points[q, 0] - p[0]
+                        dy = points[q, 1] - p[1]
+                        dz = points[q, 2] - p[2]
+                        s = dx * x[0] + dy * x[1] + dz * x[2]
+                        if s < -margin or s > w_max:
+                            continue
+                        a = dx * u[0] + dy * u[1] + dz * u[2]
+                        b = dx * v[0] + dy * v[1] + dz * v[2]
+                        if a * a + b * b > r2:
+                            continue
+                        ss[n] = s
+                        aa[n] = a
+                        bb[n] = b
+                        nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
+                        n += 1
         srt = np.argsort(ss[:n], kind="mergesort")
         fs = np.empty(n)
         fnx = np.empty(n)

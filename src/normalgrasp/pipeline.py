@@ -237,7 +237,7 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     chosen = region[sample_points(points_world[region], count, config.sampling.method, rng)]
     samples_world = points_world[chosen]
     tree = cKDTree(points_world)
-    mean_normals = desired_normals(tree, points_world, normals_world, samples_world, 0.5 * g.pad_width)
+    mean_normals = desired_normals(tree, normals_world, samples_world, 0.5 * g.pad_width)
     up = scene.plane.normal if scene.plane is not None else _unit(cloud.camera_position_world - samples_world.mean(axis=0))
     x, u, v = candidate_frames(mean_normals, up, config.sampling.rotations, rng)
     widths = config.sampling.resolved_widths(g.max_opening)

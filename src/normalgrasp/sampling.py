@@ -92,8 +92,9 @@ def _voxel_sample(points: np.ndarray, count: int, rng: np.random.Generator) -> n
     best = None
     for _ in range(40):
         size = np.sqrt(lo * hi)
-        keys = np.floor((points - origin) / size).astype(np.int64)
-        _, inverse = np.unique(keys, axis=0, return_inverse=True)
+        ijk = np.floor((points - origin) / size).astype(np.int64)
+        dims = ijk.max(axis=0) + 1
+        _, inverse = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_inverse=True)
         occupied = int(inverse.max()) + 1
         if occupied >= count:
             best, lo = (size, inverse.ravel(), occupied), size
@@ -112,15 +113,14 @@ def _voxel_sample(points: np.ndarray, count: int, rng: np.random.Generator) -> n
     return np.sort(first[keep])
 
 
-def desired_normals(tree, points_world: np.ndarray, normals_world: np.ndarray, samples_world: np.ndarray, radius: float) -> np.ndarray:
-    """Mean unit normal of the points within ``radius`` of each sample: the surface a pad placed
-    there would touch (thesis: "desired normal"). ``tree`` is a scipy cKDTree of ``points_world``."""
-    neighbours = tree.query_ball_point(samples_world, radius, workers=-1)
-    lengths = np.fromiter((len(nb) for nb in neighbours), dtype=np.int64, count=len(neighbours))
-    flat = np.fromiter((i for nb in neighbours for i in nb), dtype=np.int64, count=int(lengths.sum()))
-    owner = np.repeat(np.arange(len(neighbours)), lengths)
-    mean = np.zeros((len(samples_world), 3))
-    np.add.at(mean, owner, normals_world[flat])
+def desired_normals(tree, normals_world: np.ndarray, samples_world: np.ndarray, radius: float, k: int = 48) -> np.ndarray:
+    """Mean unit normal of the (up to ``k`` nearest) points within ``radius`` of each sample: the
+    surface a pad placed there would touch (thesis: "desired normal"). ``tree`` is a scipy cKDTree
+    of the points the normals belong to."""
+    _, idx = tree.query(samples_world, k=min(k, tree.n), distance_upper_bound=radius, workers=-1)
+    idx = idx.reshape(len(samples_world), -1)
+    valid = idx < tree.n
+    mean = np.einsum("nk,nkj->nj", valid, normals_world[np.where(valid, idx, 0)])
     norm = np.linalg.norm(mean, axis=1, keepdims=True)
     return mean / np.where(norm > 0, norm, 1.0)
 
