@@ -1,0 +1,202 @@
+"""Detector speed: the thesis-scale tabletop, the real captures, reference vs fast path, scaling.
+
+    python benchmarks/bench_detect.py                 # thesis scale + real captures + reference ratio
+    python benchmarks/bench_detect.py --scaling       # also time vs samples and vs cloud size (table + PNG)
+    python benchmarks/bench_detect.py --json out.json
+
+Prints seconds per stage (median of --repeat runs after one warm-up that compiles the kernels),
+candidates evaluated per second, peak memory (RSS high-water mark of this process) and grasps found.
+The reference implementation (one candidate at a time, plain numpy) runs on a random subset of the
+same candidates; its time per candidate is extrapolated to the full set, and agreement is checked on
+the subset (same status, scores within 1e-6).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from normalgrasp import detect, load_cloud, reference, scenes
+from normalgrasp.config import DetectorConfig
+from normalgrasp.contacts import candidates_from_contacts, close_fingers
+from normalgrasp.io import make_cloud
+from normalgrasp.normals import estimate_normals
+from normalgrasp.preprocess import preprocess
+from normalgrasp.sampling import candidate_frames, desired_normals, sample_points
+from normalgrasp.spatial import build_grid
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+THESIS_SAMPLES = 19_200
+
+
+def peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def time_file(path, repeat: int, config: DetectorConfig, **kw):
+    """Median seconds per stage of ``detect`` on a file (load included), after one warm-up."""
+    runs = []
+    for _ in range(repeat + 1):
+        t0 = time.perf_counter()
+        cloud = load_cloud(path, **kw)
+        load = time.perf_counter() - t0
+        result = detect(cloud, config=config)
+        stages = {s["stage"]: s["seconds"] for s in result.report}
+        stages["load"] += load
+        stages["total"] = time.perf_counter() - t0
+        runs.append((stages, result))
+    runs = runs[1:]
+    med = {k: float(np.median([r[0][k] for r in runs])) for k in runs[0][0]}
+    result = runs[-1][1]
+    n_cand = next(s["in"] for s in result.report if s["stage"] == "contacts")
+    return {"seconds": med, "candidates": n_cand, "candidates_per_s": n_cand / med["total"], "grasps": len(result),
+            "points": result.report[0]["in"], "samples": next(s["samples"] for s in result.report if s["stage"] == "sampling")}
+
+
+def reference_ratio(points_camera, camera2world, config: DetectorConfig, subset: int = 300, seed: int = 0):
+    """Fast kernel vs reference on the same candidates of one scene."""
+    g = config.gripper
+    cloud = make_cloud(points_camera, camera2world=camera2world)
+    scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess)
+    P = np.ascontiguousarray(scene.points_world)
+    N = np.ascontiguousarray(estimate_normals(P, cloud.camera_position_world, config.normals))
+    rng = np.random.default_rng(seed)
+    region = np.flatnonzero(scene.object_mask)
+    chosen = region[sample_points(P[region], config.sampling.resolved_count(len(cloud), len(region)), "auto", rng)]
+    S = P[chosen]
+    from scipy.spatial import cKDTree
+
+    x, u, v = candidate_frames(desired_normals(cKDTree(P), N, S, 0.5 * g.pad_width), scene.plane.normal, 12, rng)
+    widths = config.sampling.resolved_widths(g.max_opening)
+    grid = build_grid(P, max(0.01, 0.5 * g.pad_width))
+    close_fingers(P, N, grid, S[:4], x[:4], u[:4], v[:4], widths, g, config.contacts, 12)  # compile
+    t0 = time.perf_counter()
+    status, lo, hi, score, _, _ = close_fingers(P, N, grid, S, x, u, v, widths, g, config.contacts, 12)
+    fast_s = time.perf_counter() - t0
+    n_total = status.size
+    pairs = [(int(i), int(j)) for i, j in zip(rng.integers(len(S), size=subset), rng.integers(12, size=subset))]
+    t0 = time.perf_counter()
+    ref = reference.evaluate(P, N, S, x, u, v, widths, g, config.contacts, config.collision, scene.plane, 12, pairs)
+    ref_s = time.perf_counter() - t0
+    fast_status = np.array([status[i, j] for i, j in pairs])
+    same_status = bool(np.array_equal(fast_status, ref["status"]))
+    fast_scores = np.array([score[i, j, k] for (i, j, k) in ref["index"]]) if len(ref["index"]) else np.zeros(0)
+    max_diff = float(np.max(np.abs(fast_scores - ref["scores"]))) if len(fast_scores) else 0.0
+    ref_per_candidate = ref_s / (subset * len(widths))
+    return {"candidates": int(n_total), "fast_seconds": fast_s, "reference_seconds_measured": ref_s,
+            "reference_candidates_measured": subset * len(widths),
+            "reference_seconds_extrapolated": ref_per_candidate * n_total,
+            "speed_ratio": ref_per_candidate * n_total / fast_s, "same_status": same_status,
+            "max_score_difference": max_diff, "agree": same_status and max_diff <= 1e-6}
+
+
+def fps_spread(points, count, rng):
+    """Coverage radius (max distance of a point to its nearest sample) of voxel vs exact FPS."""
+    from scipy.spatial import cKDTree
+
+    out = {}
+    for method in ("fps", "voxel"):
+        idx = sample_points(points, count, method, np.random.default_rng(0))
+        d, _ = cKDTree(points[idx]).query(points)
+        out[method] = {"coverage_radius_mm": float(d.max() * 1000), "mean_distance_mm": float(d.mean() * 1000)}
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--scaling", action="store_true")
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--png", default="benchmarks/scaling.png")
+    args = ap.parse_args(argv)
+    report = {}
+    config = DetectorConfig()
+    points_camera, camera2world = scenes.tabletop(seed=0)
+    with tempfile.TemporaryDirectory() as tmp:
+        import open3d as o3d
+
+        path = Path(tmp) / "tabletop.ply"
+        o3d.io.write_point_cloud(str(path), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_camera)))
+        pose = Path(tmp) / "pose.txt"
+        np.savetxt(pose, camera2world)
+        thesis = config.replace(sampling={"samples": THESIS_SAMPLES})
+        report["thesis_scale"] = time_file(path, args.repeat, thesis, camera2world=camera2world)
+        print(f"thesis scale: {report['thesis_scale']['points']} points, {THESIS_SAMPLES} samples, "
+              f"{report['thesis_scale']['candidates']} candidates")
+        for k, v in report["thesis_scale"]["seconds"].items():
+            print(f"  {k:<11} {v:7.3f} s")
+        print(f"  {report['thesis_scale']['candidates_per_s']:.3g} candidates/s, {report['thesis_scale']['grasps']} grasps, "
+              f"thesis 90 s -> x{90 / report['thesis_scale']['seconds']['total']:.0f}")
+        if args.scaling:
+            report["scaling"] = scaling(points_camera, camera2world, config, tmp, args.png)
+    report["reference"] = reference_ratio(points_camera, camera2world, config)
+    r = report["reference"]
+    print(f"reference vs fast (contacts+scores+collision vs contacts+scores kernel): x{r['speed_ratio']:.0f}, "
+          f"agree={r['agree']} (max score difference {r['max_score_difference']:.2e})")
+    cloud = make_cloud(points_camera, camera2world=camera2world)
+    scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess)
+    obj = scene.points_world[scene.object_mask]
+    report["sampler_spread"] = fps_spread(obj, 2000, np.random.default_rng(0))
+    print(f"sampler spread on {len(obj)} object points, 2000 samples: {report['sampler_spread']}")
+    if REAL.is_dir():
+        report["real"] = {}
+        for name in ["gpd/table_mug.pcd", "pcl/table_scene_mug_stereo_textured.pcd"] + [
+                f"6dof_graspnet/{n}.npy" for n in ("blue_mug", "cheezit", "mustard", "sugar")]:
+            res = time_file(REAL / name, args.repeat, config)
+            report["real"][name] = res
+            print(f"{name:<42} {res['points']:>7} pts {res['samples']:>6} samples {res['seconds']['total']:6.3f} s "
+                  f"{res['grasps']} grasps")
+    report["peak_memory_mb"] = peak_mb()
+    print(f"peak memory {report['peak_memory_mb']:.0f} MB")
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    return 0
+
+
+def scaling(points_camera, camera2world, config, tmp, png):
+    """Total seconds vs samples (1k-50k) at thesis scale, and vs cloud size (25k-1M points)."""
+    import open3d as o3d
+
+    rows = {"samples": [], "points": []}
+    path = Path(tmp) / "tabletop.ply"
+    for n in (1000, 5000, 10000, 19200, 30000, 50000):
+        res = time_file(path, 2, config.replace(sampling={"samples": n, "max_samples": n}), camera2world=camera2world)
+        rows["samples"].append((n, res["seconds"]["total"]))
+        print(f"  samples {n:>6}: {res['seconds']['total']:.3f} s")
+    for w, h in ((213, 160), (427, 320), (640, 480), (1280, 960), (1600, 1200)):
+        pts, T = scenes.tabletop(seed=0, width=w, height=h, fx=525.0 * w / 640)
+        p = Path(tmp) / f"t{w}.ply"
+        o3d.io.write_point_cloud(str(p), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)))
+        res = time_file(p, 2, config, camera2world=T)
+        rows["points"].append((len(pts), res["seconds"]["total"]))
+        print(f"  points {len(pts):>8}: {res['seconds']['total']:.3f} s ({res['samples']} samples)")
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
+        for a, key, label in ((ax[0], "samples", "samples (243k-point scene)"), (ax[1], "points", "cloud points (default samples)")):
+            xs, ys = zip(*rows[key])
+            a.plot(xs, ys, "o-")
+            a.set_xlabel(label)
+            a.set_ylabel("seconds, load to top-10")
+            a.grid(True, alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(png, dpi=110)
+        print(f"  plot -> {png}")
+    except ImportError:
+        print("  (matplotlib missing: no plot; pip install 'normalgrasp[viz]')")
+    return rows
+
+
+if __name__ == "__main__":
+    sys.exit(main())
