@@ -128,10 +128,7 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
     if params.table:
         if len(points) < 3:
             raise InputError(f"only {len(points)} points: too few to find a table plane")
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-        o3d.utility.random.seed(int(seed))
-        model, inliers = pcd.segment_plane(params.plane_distance, 3, params.plane_iterations)
-        model = np.asarray(model, dtype=float)
+        model, inliers = ransac_plane(points, params.plane_distance, params.plane_iterations, np.random.default_rng(seed))
         scale = np.linalg.norm(model[:3])
         if len(inliers) < params.plane_min_fraction * len(points) or not np.isfinite(scale) or scale == 0:
             raise InputError(
@@ -175,6 +172,42 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         roi_min = roi_max = np.zeros(3)
     counts["out"] = int(object_mask.sum())
     return Scene(points, object_mask, object_ids, plane, roi_min, roi_max, index, table_points, counts)
+
+
+def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.random.Generator, subset: int = 20_000):
+    """RANSAC plane ``(a, b, c, d)`` and inlier indices of ``points (n, 3)``.
+
+    Hypotheses from point triplets drawn with ``rng`` are scored on a fixed random subset of at
+    most ``subset`` points, the best (first on ties) is refined by least squares on its inliers.
+    Written here instead of calling Open3D's ``segment_plane`` because that one runs in parallel
+    threads and, on clouds with equally good planes, can return a different plane from run to run.
+    """
+    n = len(points)
+    test = points[rng.choice(n, size=min(n, subset), replace=False)] if n > subset else points
+    tri = points[rng.integers(n, size=(iterations, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(normals, axis=1)
+    ok = norm > 1e-12
+    normals = normals[ok] / norm[ok, None]
+    offsets = -np.einsum("ij,ij->i", normals, tri[ok, 0])
+    if len(normals) == 0:
+        return np.array([0.0, 0.0, 1.0, 0.0]), np.zeros(0, dtype=np.int64)
+    counts = np.zeros(len(normals), dtype=np.int64)
+    for start in range(0, len(normals), 64):
+        h = test @ normals[start:start + 64].T + offsets[start:start + 64]
+        counts[start:start + 64] = (np.abs(h) <= distance).sum(axis=0)
+    best = int(np.argmax(counts))
+    normal, offset = normals[best], offsets[best]
+    for _ in range(2):  # least-squares refinement on the inliers
+        inliers = np.flatnonzero(np.abs(points @ normal + offset) <= distance)
+        if len(inliers) < 3:
+            break
+        centre = points[inliers].mean(axis=0)
+        _, _, vt = np.linalg.svd(points[inliers] - centre, full_matrices=False)
+        normal = vt[2] if vt[2] @ normal >= 0 else -vt[2]
+        offset = -normal @ centre
+    inliers = np.flatnonzero(np.abs(points @ normal + offset) <= distance)
+    return np.array([*normal, offset]), inliers
 
 
 def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: PreprocessParams) -> np.ndarray:
