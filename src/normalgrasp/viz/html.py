@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import InputError
 from ..io import write_atomic
 from ..ranking import BANDS
-from .scene import REASON_COLORS, Scene, box_corners, height_colors, subsample, view_direction, world2view
+from .scene import REASON_COLORS, Scene, box_corners, height_colors, point_spacing, subsample, view_direction, world2view
 
 MAX_POINTS = 60_000
 MAX_NORMALS = 4_000
@@ -92,8 +92,6 @@ def _payload(scene: Scene, max_points: int) -> dict:
 def _points_payload(scene: Scene, xyz_view: np.ndarray, keep: np.ndarray) -> dict:
     """Points (m, view frame) quantised to uint16 on their bounding box, colours as uint8,
     a subsample of normals as int8, and a splat size from the mean point spacing."""
-    from scipy.spatial import cKDTree
-
     lo, hi = xyz_view.min(axis=0), xyz_view.max(axis=0)
     scale = np.maximum(hi - lo, 1e-9) / 65535.0
     q = np.round((xyz_view - lo) / scale).astype("<u2")
@@ -102,10 +100,9 @@ def _points_payload(scene: Scene, xyz_view: np.ndarray, keep: np.ndarray) -> dic
     else:
         rgb = height_colors(xyz_view[:, 2])
     rgb8 = np.clip(np.round(255 * rgb), 0, 255).astype(np.uint8)
-    d, _ = cKDTree(xyz_view).query(xyz_view[:min(len(xyz_view), 2000)], k=2)
     out = {
         "count": int(len(q)), "origin": _rounded(lo, 6), "scale": [float(s) for s in scale],
-        "xyz": _b64(q), "rgb": _b64(rgb8), "spacing": float(np.median(d[:, 1])) if len(q) > 1 else 0.002,
+        "xyz": _b64(q), "rgb": _b64(rgb8), "spacing": point_spacing(xyz_view),
         "normals": None, "normalStride": 0, "normalLength": NORMAL_LENGTH_M,
     }
     if scene.normals_world is not None:
@@ -426,11 +423,19 @@ _SCRIPT = r"""
     depth.fill(0);
     api.pointsDrawn = P && show.points ? drawPoints(B) : 0;
     if (pnormal && show.normals) drawNormals(B);
-    var drawn = 0;
+    // the highlighted gripper is drawn last, tested against the points only, so that the
+    // (dimmed) others never hide it
+    var drawn = 0, h = state.highlighted, pointsDepth = h === null ? null : depth.slice();
     D.grasps.forEach(function (g) {
-      var dim = state.highlighted !== null && g.rank !== state.highlighted;
-      if (solidGripper(B, g.corners, dim ? mix(g.color, BG, 0.65) : g.color) > 0) drawn++;
+      if (g.rank === h) return;
+      if (solidGripper(B, g.corners, h === null ? g.color : mix(g.color, BG, 0.65)) > 0) drawn++;
     });
+    if (h !== null) {
+      var grippersDepth = depth;
+      depth = pointsDepth;
+      if (solidGripper(B, D.grasps[h - 1].corners, D.grasps[h - 1].color) > 0) drawn++;
+      for (var k = 0; k < depth.length; k++) if (grippersDepth[k] > depth[k]) depth[k] = grippersDepth[k];
+    }
     var rejectedDrawn = 0;
     if (show.rejected) {
       D.rejected.forEach(function (g) { if (wireGripper(B, g.corners, abgr(g.color)) > 0) rejectedDrawn++; });
@@ -488,7 +493,7 @@ _SCRIPT = r"""
   var rlist = document.getElementById("ng-rejected-list");
   D.rejected.forEach(function (g, i) {
     var li = document.createElement("li");
-    li.className = "ng-reject"; li.dataset.index = i;
+    li.className = "ng-reject"; li.dataset.index = i; li.dataset.reason = g.reason;
     li.appendChild(swatch(g.color));
     li.appendChild(document.createTextNode(g.score.toFixed(3) + "  " + g.reason));
     li.addEventListener("mouseenter", function () { state.hoverRejected = i; requestDraw(); });

@@ -14,7 +14,8 @@ import numpy as np
 from ..errors import InputError, require
 from ..io import write_atomic
 from ..ranking import BANDS
-from .scene import BOX_FACES, BOX_NAMES, Scene, box_corners, height_colors, subsample, view_direction, world2view
+from .scene import (BOX_FACES, BOX_NAMES, Scene, box_corners, height_colors, point_spacing, subsample, view_direction,
+                    world2view)
 
 MAX_POINTS = 40_000
 POINT_SLABS = 12
@@ -60,16 +61,17 @@ def png_bytes(scene: Scene, size_px: tuple = (1200, 900), max_points: int = MAX_
         inside = np.flatnonzero(np.all((xyz >= lo) & (xyz <= hi), axis=1))
         inside = inside[subsample(len(inside), max_points)]
         rgb = np.asarray(scene.colors)[inside] if scene.colors is not None else height_colors(xyz[inside, 2])
-        # depth slabs, so that matplotlib's per-collection depth sort puts grippers between them
-        slab = np.digitize(xyz[inside] @ eye_side, np.linspace(*np.percentile(xyz[inside] @ eye_side, [0, 100]), POINT_SLABS + 1)[1:-1])
-        for s in range(POINT_SLABS):
-            m = slab == s
-            ax.scatter(*xyz[inside[m]].T, c=rgb[m], s=5.0, marker=".", linewidths=0, depthshade=False)
+        if len(inside):
+            _scatter_in_slabs(ax, xyz[inside], rgb, eye_side,
+                              dot_px=np.clip(point_spacing(xyz[inside]) * 0.8 * size_px[0] / np.max(hi - lo), 1.5, 6.0),
+                              dpi=dpi)
 
     for i in range(len(corners)):
         base = np.array(scene.band_colors[i])
         for name, box in zip(BOX_NAMES, corners[i]):
-            faces, shades = _faces(box, light, eye_side)
+            faces, shades = _faces(box, light, eye_side, lo, hi)
+            if not faces:
+                continue
             colors = np.clip(base[None, :] * shades[:, None], 0, 1)
             ax.add_collection3d(Poly3DCollection(faces, facecolors=colors, edgecolors=(0.1, 0.1, 0.1, 0.5),
                                                  linewidths=0.4, alpha=BOX_ALPHA.get(name, 1.0)))
@@ -93,6 +95,18 @@ def png_bytes(scene: Scene, size_px: tuple = (1200, 900), max_points: int = MAX_
     return buf.getvalue()
 
 
+def _scatter_in_slabs(ax, xyz_view: np.ndarray, rgb: np.ndarray, eye_side: np.ndarray, dot_px: float, dpi: int) -> None:
+    """Scatter ``xyz_view (n, 3)`` (m) with colours ``rgb (n, 3)`` as dots ``dot_px`` wide, in
+    depth slabs along ``eye_side`` (3,), so that matplotlib's per-collection depth sort can put
+    grippers between them."""
+    depth = xyz_view @ eye_side
+    slab = np.digitize(depth, np.linspace(depth.min(), depth.max(), POINT_SLABS + 1)[1:-1])
+    for s in range(POINT_SLABS):
+        m = slab == s
+        if m.any():
+            ax.scatter(*xyz_view[m].T, c=rgb[m], s=(dot_px * 72 / dpi) ** 2, marker="o", linewidths=0, depthshade=False)
+
+
 def _frame(scene: Scene, corners_view: np.ndarray, R: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper (3,) corners of the framed volume in the view frame, metres: the
     extent of the grippers' fingers and pads (else the cloud's 2-98 percentiles), with a
@@ -109,18 +123,40 @@ def _frame(scene: Scene, corners_view: np.ndarray, R: np.ndarray, t: np.ndarray)
     return centre - half, centre + half
 
 
-def _faces(corners: np.ndarray, light: np.ndarray, eye_side: np.ndarray) -> tuple[list, np.ndarray]:
-    """The faces of a box ``corners (8, 3)`` that face ``eye_side`` (3,), and their Lambert
-    shade (in [0.35, 1]) under ``light`` (3,), both unit vectors in the view frame."""
+def _faces(corners: np.ndarray, light: np.ndarray, eye_side: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """The faces of a box ``corners (8, 3)`` that face ``eye_side`` (3,), clipped to the volume
+    ``lo``-``hi`` ((3,) each, m), and their Lambert shades in [0.35, 1] under ``light`` (3,);
+    all in the view frame. Returns (list of (m, 3) polygons, (f,) shades)."""
     faces, shades = [], []
     for face in BOX_FACES:
         quad = corners[list(face)]
         normal = _unit(np.cross(quad[1] - quad[0], quad[2] - quad[0]))
         if normal @ eye_side < -0.05:
             continue
-        faces.append(quad)
-        shades.append(0.35 + 0.65 * max(0.0, float(normal @ light)))
+        polygon = _clip(quad, lo, hi)
+        if len(polygon) >= 3:
+            faces.append(polygon)
+            shades.append(0.35 + 0.65 * max(0.0, float(normal @ light)))
     return faces, np.array(shades)
+
+
+def _clip(polygon: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """A convex ``polygon (m, 3)`` cut to the box ``lo``-``hi`` (Sutherland-Hodgman), ``(m', 3)``."""
+    for axis in range(3):
+        for bound, sign in ((lo[axis], 1.0), (hi[axis], -1.0)):
+            if len(polygon) == 0:
+                return polygon
+            inside = sign * (polygon[:, axis] - bound) >= 0
+            out = []
+            for i in range(len(polygon)):
+                a, b = polygon[i], polygon[(i + 1) % len(polygon)]
+                if inside[i]:
+                    out.append(a)
+                if inside[i] != inside[(i + 1) % len(polygon)]:
+                    t = (bound - a[axis]) / (b[axis] - a[axis])
+                    out.append(a + t * (b - a))
+            polygon = np.array(out).reshape(-1, 3)
+    return polygon
 
 
 def _unit(v) -> np.ndarray:

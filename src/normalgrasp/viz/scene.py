@@ -213,6 +213,16 @@ def subsample(n: int, limit: int, seed: int = 0) -> np.ndarray:
     return np.sort(np.random.default_rng(seed).choice(n, size=limit, replace=False))
 
 
+def point_spacing(points: np.ndarray, probes: int = 2000) -> float:
+    """Median distance (m) from up to ``probes`` of ``points (n, 3)`` (m) to their nearest neighbour."""
+    from scipy.spatial import cKDTree
+
+    if len(points) < 2:
+        return 0.002
+    d, _ = cKDTree(points).query(points[subsample(len(points), probes)], k=2)
+    return float(np.median(d[:, 1]))
+
+
 def height_colors(heights: np.ndarray) -> np.ndarray:
     """(n, 3) RGB in [0, 1] of ``heights (n,)`` (metres) on a slate-to-sky-blue ramp (no band
     colour on it), robust to outliers."""

@@ -1,0 +1,162 @@
+"""The views: a self-contained HTML page, a PNG that is not blank, and ``normalgrasp view``."""
+
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import normalgrasp
+from normalgrasp import scenes
+from normalgrasp.errors import InputError
+from normalgrasp.io import make_cloud, write_json
+from normalgrasp.viz import load_grasps_json, render, scene_from_dict, scene_from_result
+from normalgrasp.viz.html import html_document
+from normalgrasp.viz.scene import box_corners, world2view
+
+CAMERA = np.array([0.5, 0.0, 0.6])
+
+
+@pytest.fixture(scope="module")
+def detection():
+    """A 5 x 7 x 10 cm box on a table, seen from a camera at the origin (world = camera frame shifted)."""
+    points, normals = scenes.box_on_table(spacing=0.003)
+    cloud = make_cloud(points - CAMERA, normals)
+    result = normalgrasp.detect(cloud)
+    assert len(result) > 0, result.reason
+    return result, cloud
+
+
+@pytest.fixture(scope="module")
+def grasps_file(detection, tmp_path_factory):
+    path = tmp_path_factory.mktemp("viz") / "grasps.json"
+    write_json(detection[0], path)
+    return path
+
+
+def test_box_corners_are_the_gripper_boxes_moved_by_the_pose(detection):
+    result, _ = detection
+    corners = box_corners(result.config.gripper, result.grasps2world[:1], result.openings[:1])[0]
+    T = result.grasps2world[0]
+    local = (corners - T[:3, 3]) @ T[:3, :3]  # back in the gripper frame
+    boxes = result.config.gripper.boxes(result.openings[0])
+    for i, (centre, size) in enumerate(boxes.values()):
+        np.testing.assert_allclose(local[i].mean(axis=0), centre, atol=1e-12)
+        np.testing.assert_allclose(local[i].max(axis=0) - local[i].min(axis=0), size, atol=1e-12)
+
+
+def test_view_frame_has_z_along_the_table_normal(detection):
+    result, cloud = detection
+    T = world2view(scene_from_result(result, cloud))
+    np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(T[2, :3], np.asarray(result.plane[:3]) / np.linalg.norm(result.plane[:3]), atol=1e-12)
+    np.testing.assert_allclose(T[:3, :3] @ result.grasps2world[:, :3, 3].mean(axis=0) + T[:3, 3], 0, atol=1e-12)
+
+
+def test_html_is_self_contained(detection, tmp_path):
+    result, cloud = detection
+    path = tmp_path / "view.html"
+    render(result, cloud, html=path)
+    text = path.read_text()
+    assert "window.normalgraspViewer" in text
+    assert "<canvas" in text
+    assert not re.search(r"https?://", text)
+    assert not re.search(r"<script[^>]*\bsrc=", text)
+    assert not re.search(r"<link[^>]*\bhref=", text)
+    data = json.loads(re.search(r'<script type="application/json" id="ng-data">(.*?)</script>', text, re.S).group(1))
+    assert len(data["grasps"]) == len(result)
+    assert [g["rank"] for g in data["grasps"]] == list(range(1, len(result) + 1))
+    assert data["points"]["count"] == len(cloud)
+    assert len(data["rejected"]) == len(result.rejected["scores"])
+    assert data["plane"] is not None
+
+
+def test_html_subsamples_large_clouds(detection):
+    result, cloud = detection
+    text = html_document(scene_from_result(result, cloud), max_points=1000)
+    data = json.loads(re.search(r'id="ng-data">(.*?)</script>', text, re.S).group(1))
+    assert data["points"]["count"] == 1000 and data["pointsTotal"] == len(cloud)
+
+
+def test_png_is_written_and_not_blank(detection, tmp_path):
+    result, cloud = detection
+    path = tmp_path / "view.png"
+    render(result, cloud, png=path)
+    from matplotlib.image import imread
+
+    image = imread(path)
+    assert image.shape[0] >= 500 and image.shape[1] >= 500
+    assert image[..., :3].std() > 0.05
+    green = (image[..., 1] > image[..., 0] + 0.2) & (image[..., 1] > image[..., 2] + 0.2)
+    assert green.mean() > 0.01  # the grippers of the green band are drawn
+
+
+def test_scene_from_json_matches_the_result(detection, grasps_file):
+    result, _ = detection
+    scene = scene_from_dict(load_grasps_json(grasps_file), source=str(grasps_file))
+    np.testing.assert_allclose(scene.grasps2world, result.grasps2world, atol=1e-8)
+    np.testing.assert_allclose(scene.openings, result.openings, atol=1e-8)
+    assert scene.bands == result.bands
+    assert scene.gripper == result.config.gripper
+    assert len(scene.rejected2world) == 0  # grasps.json carries no rejected candidates
+
+
+@pytest.mark.parametrize("layout", ["list", "arrays"])
+def test_rejected_candidates_are_read_from_json(detection, layout):
+    result, _ = detection
+    data = result.to_dict()
+    rej = result.rejected
+    n = min(3, len(rej["scores"]))
+    if layout == "list":
+        data["rejected"] = [{"pose": rej["grasps2world"][i].tolist(), "opening": float(rej["openings"][i]),
+                             "score": float(rej["scores"][i]), "reason": rej["reasons"][i]} for i in range(n)]
+    else:
+        data["rejected"] = {"grasps2world": rej["grasps2world"][:n].tolist(), "openings": rej["openings"][:n].tolist(),
+                            "scores": rej["scores"][:n].tolist(), "reasons": rej["reasons"][:n]}
+    scene = scene_from_dict(data)
+    np.testing.assert_allclose(scene.rejected2world, rej["grasps2world"][:n])
+    assert list(scene.rejected_reasons) == rej["reasons"][:n]
+
+
+def test_bad_grasps_json_raises_input_error(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(InputError, match="not valid JSON"):
+        load_grasps_json(bad)
+    bad.write_text('{"grasps": [{"score": 0.5}]}')
+    with pytest.raises(InputError, match="pose"):
+        scene_from_dict(load_grasps_json(bad))
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "normalgrasp", *map(str, args)], capture_output=True, text=True, timeout=300)
+
+
+def test_view_cli_writes_html_and_png(grasps_file, tmp_path):
+    cloud_file = tmp_path / "box.npy"
+    points, normals = scenes.box_on_table(spacing=0.003)
+    np.save(cloud_file, np.concatenate([points - CAMERA, normals], axis=1))
+    html, png = tmp_path / "v.html", tmp_path / "v.png"
+    proc = run("view", grasps_file, "--cloud", cloud_file, "-o", html, "--png", png)
+    assert proc.returncode == 0, proc.stderr
+    assert html.stat().st_size > 10_000 and png.stat().st_size > 10_000
+    proc = run("view", grasps_file, "-o", tmp_path / "grasps_only.html", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == ""
+    assert '"points":null' in (tmp_path / "grasps_only.html").read_text()
+
+
+@pytest.mark.parametrize("content", [None, "{broken", '{"meta": {}}', '{"grasps": [{"pose": [1, 2]}]}'])
+def test_view_cli_bad_json_is_one_line(tmp_path, content):
+    path = tmp_path / "grasps.json"
+    if content is not None:
+        path.write_text(content)
+    out = tmp_path / "view.html"
+    proc = run("view", path, "-o", out)
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert str(path.name) in lines[0]
+    assert not out.exists()
