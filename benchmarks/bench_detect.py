@@ -78,7 +78,7 @@ def reference_ratio(points_camera, camera2world, config: DetectorConfig, subset:
     grid = build_grid(P, max(0.01, 0.5 * g.pad_width))
     close_fingers(P, N, grid, S[:4], x[:4], u[:4], v[:4], widths, g, config.contacts, 12)  # compile
     t0 = time.perf_counter()
-    status, lo, hi, score, _, _ = close_fingers(P, N, grid, S, x, u, v, widths, g, config.contacts, 12)
+    status, lo, hi, score, _, _, _ = close_fingers(P, N, grid, S, x, u, v, widths, g, config.contacts, 12)
     fast_s = time.perf_counter() - t0
     n_total = status.size
     pairs = [(int(i), int(j)) for i, j in zip(rng.integers(len(S), size=subset), rng.integers(12, size=subset))]

@@ -153,7 +153,7 @@ def test_fast_path_agrees_with_reference():
     x, u, v = candidate_frames(desired_normals(cKDTree(points), normals, samples, 0.5 * g.pad_width), np.array([0, 0, 1.0]), 12, rng)
     widths = config.sampling.resolved_widths(g.max_opening)
     grid = build_grid(points, 0.01)
-    status, lo, hi, score, _, _ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, config.contacts, 12)
+    status, lo, hi, score, _, _, _ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, config.contacts, 12)
     fast = candidates_from_contacts(status, lo, hi, score, samples, x, u, v, g, config.contacts, 12)
     table = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
     ref = reference.evaluate(points, normals, samples, x, u, v, widths, g, config.contacts, config.collision, table, 12)

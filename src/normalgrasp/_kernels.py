@@ -63,10 +63,10 @@ def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
 
 
 @njit(parallel=True, cache=True)
-def close_fingers(points, normals, origin, cell, dims, start, order,
+def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                   samples, xaxes, uaxes, vaxes, n_rot, widths,
                   half_y, half_z, margin, depth, min_width, max_width, min_points,
-                  status, s_min, s_max, score, n_left, n_right):
+                  status, s_min, s_max, score, n_left, n_right, n_virtual):
     """Close the fingers of every candidate (sample i, rotation j, nominal width k).
 
     For sample i the closing axis is ``xaxes[i]`` and the left pad touches ``samples[i]``.
@@ -75,6 +75,8 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
     are what the fingers close on: the left contact is the smallest s, the right the largest.
     status: 0 grasp, 1 nothing between the fingers, 2 same contacts as a narrower width,
     3 narrower than min_width, 4 wider than max_width, 5 too few contact points.
+    ``virtual`` (n,) uint8 marks points added by completion; ``n_virtual`` counts them among the
+    contact points of both pads.
     """
     m = samples.shape[0]
     k_count = widths.shape[0]
@@ -105,6 +107,7 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
         aa = np.empty(total)
         bb = np.empty(total)
         nx = np.empty(total)
+        vv = np.empty(total, dtype=np.int64)
         n = 0
         for ci in range(ranges[0, 0], ranges[0, 1] + 1):
             for cj in range(ranges[1, 0], ranges[1, 1] + 1):
@@ -128,10 +131,12 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
                         aa[n] = a
                         bb[n] = b
                         nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
+                        vv[n] = virtual[q]
                         n += 1
         srt = np.argsort(ss[:n], kind="mergesort")
         fs = np.empty(n)
         fnx = np.empty(n)
+        fv = np.empty(n, dtype=np.int64)
         for j in range(n_rot):
             theta = 2.0 * math.pi * j / n_rot
             c = math.cos(theta)
@@ -144,6 +149,7 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
                 if abs(yy) <= half_y and abs(zz) <= half_z:
                     fs[nf] = ss[q]
                     fnx[nf] = nx[q]
+                    fv[nf] = vv[q]
                     nf += 1
             if nf == 0:
                 for k in range(k_count):
@@ -152,8 +158,10 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
             low = fs[0]
             nl = 0
             sum_l = 0.0
+            virt_l = 0
             while nl < nf and fs[nl] <= low + depth:
                 sum_l += point_score(fnx[nl])  # left pad normal is +x
+                virt_l += fv[nl]
                 nl += 1
             prev = -1e300
             hi = 0
@@ -179,12 +187,15 @@ def close_fingers(points, normals, origin, cell, dims, start, order,
                     continue
                 lo = hi - 1
                 sum_r = 0.0
+                virt = virt_l
                 while lo >= 0 and fs[lo] >= high - depth:
                     sum_r += point_score(-fnx[lo])  # right pad normal is -x
+                    virt += fv[lo]
                     lo -= 1
                 nr = hi - 1 - lo
                 n_left[i, j, k] = nl
                 n_right[i, j, k] = nr
+                n_virtual[i, j, k] = virt
                 if nl < min_points or nr < min_points:
                     status[i, j, k] = 5
                     continue

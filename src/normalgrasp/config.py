@@ -1,7 +1,7 @@
 """The detector configuration: one frozen dataclass per stage, nested in :class:`DetectorConfig`.
 
 Defaults are written once, in the stage modules' dataclasses. A TOML file has one table per
-stage (``[preprocess]``, ``[normals]``, ``[sampling]``, ``[contacts]``, ``[collision]``,
+stage (``[preprocess]``, ``[normals]``, ``[completion]``, ``[sampling]``, ``[contacts]``, ``[collision]``,
 ``[ranking]``) and an optional ``[gripper]`` table; unknown keys are refused by name.
 """
 
@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .collision import CollisionParams
+from .completion import CompletionParams
 from .contacts import ContactParams
 from .errors import ConfigError
 from .gripper import GripperGeometry, load_gripper
@@ -23,6 +24,7 @@ from .sampling import SamplingParams
 STAGES = {
     "preprocess": PreprocessParams,
     "normals": NormalParams,
+    "completion": CompletionParams,
     "sampling": SamplingParams,
     "contacts": ContactParams,
     "collision": CollisionParams,
@@ -37,6 +39,7 @@ class DetectorConfig:
     gripper: GripperGeometry = field(default_factory=GripperGeometry)
     preprocess: PreprocessParams = field(default_factory=PreprocessParams)
     normals: NormalParams = field(default_factory=NormalParams)
+    completion: CompletionParams = field(default_factory=CompletionParams)
     sampling: SamplingParams = field(default_factory=SamplingParams)
     contacts: ContactParams = field(default_factory=ContactParams)
     collision: CollisionParams = field(default_factory=CollisionParams)

@@ -34,12 +34,15 @@ class ContactParams:
     min_contact_width : the contacts must be at least this far apart (m); > 2 contact_depth.
     min_contact_points : each pad must touch at least this many points.
     pregrasp_clearance : the opening before closing is the contact width plus twice this (m),
-    capped by the gripper's maximum opening."""
+    capped by the gripper's maximum opening.
+    completed_clearance : the same where a pad's contacts include points added by completion
+    (:mod:`normalgrasp.completion`), whose place is a guess."""
 
     contact_depth: float = 0.003
     min_contact_width: float = 0.008
     min_contact_points: int = 3
     pregrasp_clearance: float = 0.01
+    completed_clearance: float = 0.025
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -85,26 +88,30 @@ def max_contact_width(gripper, params: ContactParams) -> float:
     return gripper.max_opening - params.contact_depth
 
 
-def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, widths, gripper, params: ContactParams, rotations: int):
-    """Run the closing kernel; returns ``(status, s_min, s_max, score, n_left, n_right)``, each
-    of shape ``(samples, rotations, widths)``."""
+def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, widths, gripper, params: ContactParams,
+                  rotations: int, virtual=None):
+    """Run the closing kernel; returns ``(status, s_min, s_max, score, n_left, n_right, n_virtual)``,
+    each of shape ``(samples, rotations, widths)``. ``virtual`` (n,) bool marks completed points."""
     from ._kernels import close_fingers as kernel
 
     shape = (len(samples_world), rotations, len(widths))
     status = np.zeros(shape, dtype=np.int8)
     s_min, s_max, score = np.zeros(shape), np.zeros(shape), np.zeros(shape)
     n_left, n_right = np.zeros(shape, dtype=np.int32), np.zeros(shape, dtype=np.int32)
+    n_virtual = np.zeros(shape, dtype=np.int32)
+    virtual = np.zeros(len(points_world), np.uint8) if virtual is None else np.asarray(virtual, np.uint8)
     kernel(
-        points_world, normals_world, *grid.arrays(),
+        points_world, normals_world, virtual, *grid.arrays(),
         np.ascontiguousarray(samples_world), x, u, v, rotations, np.asarray(widths, dtype=float),
         0.5 * gripper.pad_width, 0.5 * gripper.pad_height, params.contact_depth, params.contact_depth,
         params.min_contact_width, max_contact_width(gripper, params), params.min_contact_points,
-        status, s_min, s_max, score, n_left, n_right,
+        status, s_min, s_max, score, n_left, n_right, n_virtual,
     )
-    return status, s_min, s_max, score, n_left, n_right
+    return status, s_min, s_max, score, n_left, n_right, n_virtual
 
 
-def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, gripper, params: ContactParams, rotations: int) -> Candidates:
+def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, gripper, params: ContactParams,
+                             rotations: int, n_virtual=None) -> Candidates:
     """Poses of the candidates with status 0, centred between their contacts."""
     i, j, k = np.nonzero(status == 0)
     lo, hi = s_min[i, j, k], s_max[i, j, k]
@@ -113,7 +120,9 @@ def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v
     y, approach = rotation_basis(u[i], v[i], rotations, j)
     centres = samples_world[i] + (0.5 * (lo + hi))[:, None] * closing
     poses = grasps2world_from_axes(centres, closing, approach)
-    openings = np.minimum(widths + 2 * params.pregrasp_clearance, gripper.max_opening)
+    guessed = np.zeros(len(i), bool) if n_virtual is None else n_virtual[i, j, k] > 0
+    clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
+    openings = np.minimum(widths + 2 * clearance, gripper.max_opening)
     return Candidates(poses, widths, openings, score[i, j, k], i, j, k)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -10,6 +11,7 @@ import numpy as np
 
 from . import __version__
 from .collision import above_plane, count_points_in_hand, hand_boxes
+from .completion import complete
 from .config import DetectorConfig
 from .contacts import STATUS, Candidates, candidates_from_contacts, close_fingers, close_one
 from .errors import InputError
@@ -230,6 +232,17 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     normals_world = np.ascontiguousarray(normals_world)
     rep.stage("normals", len(points_world), len(points_world), source=normals_source)
 
+    completion = config.completion
+    if config.normals.orientation != "camera":
+        completion = dataclasses.replace(completion, method="none")  # a complete cloud needs none
+    added, added_normals, added_ids = complete(points_world, normals_world, scene.object_ids, scene.plane,
+                                               cloud.camera_position_world, cloud.points_world, completion)
+    n_seen = len(points_world)
+    if len(added):
+        points_world = np.ascontiguousarray(np.concatenate([points_world, added]))
+        normals_world = np.ascontiguousarray(np.concatenate([normals_world, added_normals]))
+    rep.stage("completion", n_seen, len(points_world), method=completion.method, added=len(added))
+
     from scipy.spatial import cKDTree
 
     region = np.flatnonzero(scene.object_mask)
@@ -246,10 +259,11 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
               widths=[float(w) for w in widths])
 
     grid = build_grid(points_world, max(0.01, 0.5 * g.pad_width))
-    status, s_min, s_max, score, _, _ = close_fingers(points_world, normals_world, grid, samples_world, x, u, v,
-                                                     widths, g, config.contacts, config.sampling.rotations)
+    virtual = np.arange(len(points_world)) >= n_seen
+    status, s_min, s_max, score, _, _, n_virtual = close_fingers(points_world, normals_world, grid, samples_world, x, u, v,
+                                                                widths, g, config.contacts, config.sampling.rotations, virtual)
     cands = candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, g, config.contacts,
-                                     config.sampling.rotations)
+                                     config.sampling.rotations, n_virtual)
     codes, numbers = np.unique(status, return_counts=True)
     rejected_by = {STATUS[int(c)]: int(n) for c, n in zip(codes, numbers) if c != 0}
     rep.stage("contacts", n_candidates, len(cands), rejected=rejected_by)
