@@ -172,3 +172,51 @@ def test_exhaustive_and_lazy_collision_keep_the_same_grasps():
     full = box_result(config=DetectorConfig().replace(collision={"exhaustive": True}))
     assert np.allclose(lazy.grasps2world, full.grasps2world)
     assert np.allclose(lazy.scores, full.scores)
+
+
+def test_approach_cone_keeps_top_down_grasps_only():
+    import math
+
+    config = DetectorConfig().replace(collision={"approach_axis": (0.0, 0.0, -1.0), "approach_cone": math.radians(30)})
+    result = box_result(config=config)
+    assert len(result) > 0
+    assert np.all(result.grasps2world[:, 2, 2] <= -math.cos(math.radians(30)) + 1e-9)
+
+
+def test_approach_from_below_the_table_is_rejected():
+    config = DetectorConfig()
+    g, p = config.gripper, config.collision
+    table = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    # a grasp 5 cm up on a box side, the hand coming up from below the table at 45 degrees
+    approach = np.array([[0.0, 0.7071, 0.7071]])
+    pose = grasps2world_from_axes([[0.0, 0.0, 0.05]], [[1.0, 0.0, 0.0]], approach)
+    centres, halves = hand_boxes(g, np.array([0.05]), np.array([0.07]), p)
+    assert not above_plane(pose, centres, halves, table, p.plane_clearance)[0]
+
+
+def test_reachability_callback_filters_poses():
+    def only_positive_y(poses):
+        return poses[:, 1, 3] > 0
+
+    result = box_result(reachable=only_positive_y)
+    assert len(result) > 0 and np.all(result.grasps2world[:, 1, 3] > 0)
+
+
+def test_two_boxes_each_get_grasps_with_no_cross_collision():
+    a_pts, a_n = scenes.box_surface((0.05, 0.05, 0.08), 0.002, centre=(-0.04, 0.0, 0.0))  # a 3 cm gap: a finger fits, barely
+    b_pts, b_n = scenes.box_surface((0.05, 0.05, 0.08), 0.002, centre=(0.04, 0.0, 0.0))
+    t_pts, t_n = scenes.plane_surface(0.5, 0.004)
+    keep = (np.abs(t_pts[:, 1]) > 0.03) | (np.abs(np.abs(t_pts[:, 0]) - 0.04) > 0.03)
+    points = np.concatenate([a_pts, b_pts, t_pts[keep]])
+    normals = np.concatenate([a_n, b_n, t_n[keep]])
+    config = DetectorConfig().replace(ranking={"per_object": True, "top_k": 5})
+    result = detect(points, normals, config, viewpoint_world=VIEW)
+    assert sorted(set(result.object_ids.tolist())) == [0, 1]
+    assert np.sum(result.object_ids == 0) == 5 and np.sum(result.object_ids == 1) == 5
+    for pose, width in zip(result.grasps2world, result.widths):
+        assert abs(width - 0.05) < 0.005
+        # the hand's boxes hold no point of either box
+        c, h = hand_boxes(config.gripper, np.array([width]), np.array([min(width + 0.02, 0.1)]), config.collision)
+        local = (points - pose[:3, 3]) @ pose[:3, :3]
+        inside = sum(np.all(np.abs(local - c[0, b]) <= h[0, b], axis=1).sum() for b in range(3))
+        assert inside <= config.collision.max_points

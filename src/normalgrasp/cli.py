@@ -51,6 +51,9 @@ def _add_detect(sub):
     p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates (default m)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--samples", type=int, default=None, help="number of sampled surface points (default: thesis ratio)")
+    p.add_argument("--approach-cone", type=float, nargs=4, metavar=("AX", "AY", "AZ", "DEG"), default=None,
+                   help="keep grasps whose approach direction is within DEG degrees of (AX, AY, AZ), world frame")
+    p.add_argument("--per-object", action="store_true", help="keep --top grasps for each object on the table")
     p.add_argument("--no-table", action="store_true", help="the cloud has no supporting plane (object-only cloud)")
     p.add_argument("--complete", action="store_true", help="the cloud is complete (fused): orient normals outward")
     p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
@@ -67,10 +70,15 @@ def run_detect(args) -> int:
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
     overrides = {}
-    if args.top is not None:
-        overrides["ranking"] = {"top_k": args.top}
+    if args.top is not None or args.per_object:
+        overrides["ranking"] = {**({"top_k": args.top} if args.top is not None else {}), "per_object": args.per_object}
     if args.samples is not None:
         overrides["sampling"] = {"samples": args.samples}
+    if args.approach_cone is not None:
+        import math
+
+        *axis, degrees = args.approach_cone
+        overrides["collision"] = {"approach_axis": tuple(axis), "approach_cone": math.radians(degrees)}
     if args.no_table:
         overrides["preprocess"] = {"table": False}
     if args.complete:

@@ -28,13 +28,19 @@ class CollisionParams:
     plane_clearance : how far above the table plane every box must stay, m.
     contact_tolerance : a point closer than this (m) to a pad's contact, along the closing axis,
     is a contact, not an obstacle.
-    exhaustive : check every candidate (True), or only as many, best first, as ranking needs."""
+    exhaustive : check every candidate (True), or only as many, best first, as ranking needs.
+    approach_axis, approach_cone : keep only grasps whose approach direction (the way the hand
+    moves) is within ``approach_cone`` rad of ``approach_axis`` (world frame), e.g. (0, 0, -1)
+    and 0.8 for roughly top-down grasps; None keeps every direction. An approach from below the
+    table is always rejected: the palm, extended back along the approach, must stay above it."""
 
     max_points: int = 3
     approach_distance: float = 0.10
     plane_clearance: float = 0.005
     contact_tolerance: float = 0.002
     exhaustive: bool = False
+    approach_axis: "tuple | None" = None
+    approach_cone: float = 3.1416
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -44,6 +50,21 @@ class CollisionParams:
         for name in ("approach_distance", "contact_tolerance"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"collision.{name} must be >= 0 m, got {getattr(self, name)}")
+        if self.approach_axis is not None:
+            axis = np.asarray(self.approach_axis, dtype=float)
+            if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) == 0:
+                raise ConfigError(f"collision.approach_axis must be three numbers, not all zero, got {self.approach_axis!r}")
+        if not 0 < self.approach_cone <= np.pi + 1e-3:
+            raise ConfigError(f"collision.approach_cone must be in (0, pi] rad, got {self.approach_cone}")
+
+
+def within_cone(grasps2world: np.ndarray, params: CollisionParams) -> np.ndarray:
+    """True where the approach axis lies within the configured cone (all True without one)."""
+    if params.approach_axis is None:
+        return np.ones(len(grasps2world), dtype=bool)
+    axis = np.asarray(params.approach_axis, dtype=float)
+    axis /= np.linalg.norm(axis)
+    return grasps2world[:, :3, 2] @ axis >= np.cos(params.approach_cone) - 1e-12
 
 
 def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams):

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .collision import above_plane, count_points_in_hand, hand_boxes
+from .collision import above_plane, count_points_in_hand, hand_boxes, within_cone
 from .completion import complete
 from .config import DetectorConfig
 from .contacts import STATUS, Candidates, candidates_from_contacts, close_fingers, close_one
@@ -19,7 +19,7 @@ from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals
 from .preprocess import preprocess
-from .ranking import band, select
+from .ranking import band, select, select_per_object
 from .sampling import candidate_frames, desired_normals, sample_points
 from .spatial import build_grid
 
@@ -184,7 +184,7 @@ def check_scale(points_world: np.ndarray, source: str) -> None:
 
 
 def detect(points, normals=None, config: "DetectorConfig | None" = None, *, units: str = "m",
-           camera2world=None, viewpoint_world=None, progress=None) -> GraspResult:
+           camera2world=None, viewpoint_world=None, reachable=None, progress=None) -> GraspResult:
     """Detect parallel-jaw grasps on a point cloud.
 
     Parameters
@@ -196,6 +196,8 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     camera2world : (4, 4) optional transform from the camera frame to the world (robot) frame.
     viewpoint_world : (3,) optional camera position for clouds given directly in the world frame
         (default: the camera2world origin); single-view normals are oriented towards it.
+    reachable : optional callable taking poses ``(m, 4, 4)`` gripper2world and returning a bool
+        mask ``(m,)``: your robot's reachability (IK) test. Rejected poses count as collisions.
     progress : optional callable, called with each stage's name when it ends.
 
     Returns
@@ -274,26 +276,39 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     p = config.collision
     centres, halves = hand_boxes(g, cands.widths, cands.openings, p)
     plane_ok = above_plane(cands.grasps2world, centres, halves, scene.plane, p.plane_clearance)
+    cone_ok = within_cone(cands.grasps2world, p)
 
     def is_free(idx):
-        ok = plane_ok[idx].copy()
+        ok = plane_ok[idx] & cone_ok[idx]
+        if reachable is not None and ok.any():
+            mask = np.asarray(reachable(cands.grasps2world[idx[ok]]), dtype=bool)
+            if mask.shape != (int(ok.sum()),):
+                raise InputError(f"reachable() must return a bool mask of shape ({int(ok.sum())},), got {mask.shape}")
+            ok[np.flatnonzero(ok)] = mask
         sub = idx[ok]
         counts = count_points_in_hand(points_world, grid, cands.grasps2world[sub], centres[sub], halves[sub], p.max_points)
         ok[np.flatnonzero(ok)] = counts <= p.max_points
         return ok
 
+    if config.ranking.per_object:
+        groups = scene.object_ids[chosen[cands.sample]]
+        choose = lambda test: select_per_object(cands.grasps2world, cands.scores, test, config.ranking, groups)  # noqa: E731
+    else:
+        choose = lambda test: select(cands.grasps2world, cands.scores, test, config.ranking)  # noqa: E731
     if p.exhaustive:
         free_all = is_free(np.arange(len(cands)))
-        kept, checked, free = select(cands.grasps2world, cands.scores, lambda idx: free_all[idx], config.ranking)
+        kept, _, _ = choose(lambda idx: free_all[idx])
         checked, free = np.arange(len(cands)), free_all
     else:
-        kept, checked, free = select(cands.grasps2world, cands.scores, is_free, config.ranking)
+        kept, checked, free = choose(is_free)
     n_plane = int((~plane_ok[checked]).sum())
-    rep.stage("collision", len(checked), int(free.sum()), below_table=n_plane,
-              hand_hits_points=int(len(checked) - free.sum() - n_plane), unchecked=int(len(cands) - len(checked)))
+    n_cone = int((plane_ok[checked] & ~cone_ok[checked]).sum())
+    rep.stage("collision", len(checked), int(free.sum()), below_table=n_plane, outside_approach_cone=n_cone,
+              hand_hits_points_or_unreachable=int(len(checked) - free.sum() - n_plane - n_cone),
+              unchecked=int(len(cands) - len(checked)))
     rep.stage("ranking", int(free.sum()), len(kept))
 
-    result_rejected = _rejected(cands, checked[~free][:REJECTED_KEPT], plane_ok)
+    result_rejected = _rejected(cands, checked[~free][:REJECTED_KEPT], plane_ok, cone_ok)
     if not len(kept):
         reason = ("collision: every candidate that closed on two contacts hits the table or the cloud"
                   if free.sum() == 0 else f"ranking: no grasp scores at least {config.ranking.min_score}")
@@ -318,12 +333,13 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / n if n > 0 else np.array([0.0, 0.0, 1.0])
 
 
-def _rejected(cands: Candidates, idx: np.ndarray, plane_ok: np.ndarray) -> dict:
+def _rejected(cands: Candidates, idx: np.ndarray, plane_ok: np.ndarray, cone_ok: np.ndarray) -> dict:
     """The best rejected candidates with their reason, for viewers."""
     return {
         "grasps2world": cands.grasps2world[idx],
         "widths": cands.widths[idx],
         "openings": cands.openings[idx],
         "scores": cands.scores[idx],
-        "reasons": ["below table plane" if not plane_ok[i] else "hand hits points" for i in idx],
+        "reasons": ["below table plane" if not plane_ok[i] else "outside approach cone" if not cone_ok[i]
+                    else "hand hits points" for i in idx],
     }

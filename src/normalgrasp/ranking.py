@@ -21,9 +21,11 @@ class RankingParams:
     """top_k : grasps returned (thesis: 10). min_score : lowest score returned.
     dedupe_distance (m) and dedupe_angle (rad): a grasp whose centre and orientation are both
     this close to a better kept grasp is a duplicate (a pose turned 180 degrees about its
-    approach axis is the same grasp)."""
+    approach axis is the same grasp).
+    per_object : keep ``top_k`` grasps for each object on the table instead of ``top_k`` in all."""
 
     top_k: int = 10
+    per_object: bool = False
     min_score: float = 0.0
     dedupe_distance: float = 0.01
     dedupe_angle: float = 0.2618
@@ -62,6 +64,19 @@ def duplicates_of(grasps2world: np.ndarray, kept2world: np.ndarray, params: Rank
     trace_flipped = -dots[..., 0] - dots[..., 1] + dots[..., 2]  # turned 180 degrees about z
     angle = np.arccos(np.clip((np.maximum(trace, trace_flipped) - 1.0) / 2.0, -1.0, 1.0))
     return np.any((d < params.dedupe_distance) & (angle < params.dedupe_angle), axis=1)
+
+
+def select_per_object(grasps2world, scores, is_free, params: RankingParams, groups: np.ndarray):
+    """:func:`select` within each group (object) of candidates; kept grasps in descending score."""
+    kept, checked, free = [], [], []
+    for g in np.unique(groups):
+        members = np.flatnonzero(groups == g)
+        k, c, f = select(grasps2world[members], scores[members], lambda idx: is_free(members[idx]), params)
+        kept.append(members[k])
+        checked.append(members[c])
+        free.append(f)
+    kept = np.concatenate(kept)
+    return kept[score_order(scores[kept])], np.concatenate(checked), np.concatenate(free)
 
 
 def select(grasps2world: np.ndarray, scores: np.ndarray, is_free, params: RankingParams):
