@@ -62,6 +62,70 @@ def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
     return ex * ex + ey * ey + ez * ez <= reach2
 
 
+@njit(cache=True)
+def _tube_cell_bound(p, x, s_lo, s_hi, r, origin, cell, dims):
+    """An upper bound on the cells :func:`_tube_cells` can return (those of the tube's box)."""
+    reach = r + 0.8661 * cell
+    count = 1
+    for d in range(3):
+        a = p[d] - s_lo * x[d]
+        b = p[d] + s_hi * x[d]
+        lo, hi = _cell_range(min(a, b) - reach, max(a, b) + reach, origin, cell, dims, d)
+        count *= max(hi - lo + 1, 0)
+    return count
+
+
+@njit(cache=True)
+def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
+    """Fill ``keys`` with the non-empty cells that may hold points within ``r`` of the segment
+    ``p + s x``, ``s`` in ``[-s_lo, s_hi]``; returns how many. The cells are walked slab by slab
+    along the segment's dominant axis, each slab only over the segment's cross-section there."""
+    reach = r + 0.8661 * cell  # a cell's centre within this of the segment may hold such a point
+    reach2 = reach * reach
+    d0 = 0
+    for d in range(1, 3):
+        if abs(x[d]) > abs(x[d0]):
+            d0 = d
+    d1 = (d0 + 1) % 3
+    d2 = (d0 + 2) % 3
+    a = np.empty(3)
+    delta = np.empty(3)
+    for d in range(3):
+        a[d] = p[d] - s_lo * x[d]
+        delta[d] = (s_hi + s_lo) * x[d]
+    lo0, hi0 = _cell_range(min(a[d0], a[d0] + delta[d0]) - reach, max(a[d0], a[d0] + delta[d0]) + reach, origin, cell, dims, d0)
+    n = 0
+    seg = s_hi + s_lo
+    for c0 in range(lo0, hi0 + 1):
+        slab_lo = origin[d0] + c0 * cell - reach
+        slab_hi = origin[d0] + (c0 + 1) * cell + reach
+        t0 = (slab_lo - a[d0]) / delta[d0]
+        t1 = (slab_hi - a[d0]) / delta[d0]
+        if t0 > t1:
+            t0, t1 = t1, t0
+        t0 = max(t0, 0.0)
+        t1 = min(t1, 1.0)
+        if t0 > t1:
+            continue
+        lo1, hi1 = _cell_range(min(a[d1] + t0 * delta[d1], a[d1] + t1 * delta[d1]) - reach,
+                               max(a[d1] + t0 * delta[d1], a[d1] + t1 * delta[d1]) + reach, origin, cell, dims, d1)
+        lo2, hi2 = _cell_range(min(a[d2] + t0 * delta[d2], a[d2] + t1 * delta[d2]) - reach,
+                               max(a[d2] + t0 * delta[d2], a[d2] + t1 * delta[d2]) + reach, origin, cell, dims, d2)
+        ijk = np.empty(3, dtype=np.int64)
+        ijk[d0] = c0
+        for c1 in range(lo1, hi1 + 1):
+            ijk[d1] = c1
+            for c2 in range(lo2, hi2 + 1):
+                ijk[d2] = c2
+                key = (ijk[0] * dims[1] + ijk[1]) * dims[2] + ijk[2]
+                if start[key + 1] == start[key]:
+                    continue
+                if _near_segment(ijk[0], ijk[1], ijk[2], origin, cell, p, x, s_lo, seg, reach2):
+                    keys[n] = key
+                    n += 1
+    return n
+
+
 @njit(parallel=True, cache=True)
 def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                   samples, xaxes, uaxes, vaxes, n_rot, widths,
@@ -88,52 +152,37 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
         x = xaxes[i]
         u = uaxes[i]
         v = vaxes[i]
-        ranges = np.empty((3, 2), dtype=np.int64)
-        for d in range(3):
-            a = p[d] - margin * x[d]
-            b = p[d] + w_max * x[d]
-            ranges[d, 0], ranges[d, 1] = _cell_range(min(a, b) - r, max(a, b) + r, origin, cell, dims, d)
-        # visit only the cells whose centre is within r + half a cell diagonal of the closing segment
-        reach2 = (r + 0.8661 * cell) ** 2
-        seg = w_max + margin
+        keys = np.empty(_tube_cell_bound(p, x, margin, w_max, r, origin, cell, dims), dtype=np.int64)
+        n_keys = _tube_cells(p, x, margin, w_max, r, origin, cell, dims, start, keys)
         total = 0
-        for ci in range(ranges[0, 0], ranges[0, 1] + 1):
-            for cj in range(ranges[1, 0], ranges[1, 1] + 1):
-                for ck in range(ranges[2, 0], ranges[2, 1] + 1):
-                    key = (ci * dims[1] + cj) * dims[2] + ck
-                    if start[key + 1] > start[key] and _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
-                        total += start[key + 1] - start[key]
+        for c in range(n_keys):
+            total += start[keys[c] + 1] - start[keys[c]]
         ss = np.empty(total)
         aa = np.empty(total)
         bb = np.empty(total)
         nx = np.empty(total)
         vv = np.empty(total, dtype=np.int64)
         n = 0
-        for ci in range(ranges[0, 0], ranges[0, 1] + 1):
-            for cj in range(ranges[1, 0], ranges[1, 1] + 1):
-                for ck in range(ranges[2, 0], ranges[2, 1] + 1):
-                    key = (ci * dims[1] + cj) * dims[2] + ck
-                    if start[key + 1] == start[key] or not _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
-                        continue
-                    for t in range(start[key], start[key + 1]):
-                        q = order[t]
-                        dx = points[q, 0] - p[0]
-                        dy = points[q, 1] - p[1]
-                        dz = points[q, 2] - p[2]
-                        s = dx * x[0] + dy * x[1] + dz * x[2]
-                        if s < -margin or s > w_max:
-                            continue
-                        a = dx * u[0] + dy * u[1] + dz * u[2]
-                        b = dx * v[0] + dy * v[1] + dz * v[2]
-                        if a * a + b * b > r2:
-                            continue
-                        ss[n] = s
-                        aa[n] = a
-                        bb[n] = b
-                        nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
-                        vv[n] = virtual[q]
-                        n += 1
-        srt = np.argsort(ss[:n], kind="mergesort")
+        for c in range(n_keys):
+            for t in range(start[keys[c]], start[keys[c] + 1]):
+                q = order[t]
+                dx = points[q, 0] - p[0]
+                dy = points[q, 1] - p[1]
+                dz = points[q, 2] - p[2]
+                s = dx * x[0] + dy * x[1] + dz * x[2]
+                if s < -margin or s > w_max:
+                    continue
+                a = dx * u[0] + dy * u[1] + dz * u[2]
+                b = dx * v[0] + dy * v[1] + dz * v[2]
+                if a * a + b * b > r2:
+                    continue
+                ss[n] = s
+                aa[n] = a
+                bb[n] = b
+                nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
+                vv[n] = virtual[q]
+                n += 1
+        srt = np.argsort(ss[:n])
         fs = np.empty(n)
         fnx = np.empty(n)
         fv = np.empty(n, dtype=np.int64)

@@ -149,6 +149,48 @@ def _viz_outputs(out: Path) -> list:
     return ["--html", str(out / "view.html"), "--png", str(out / "view.png")]
 
 
+def _add_fuse(sub):
+    p = sub.add_parser("fuse", help="fuse several depth frames into one complete cloud (TSDF)",
+                       description="Integrate depth frames with their camera poses into one cloud (PLY with normals), "
+                                   "for 'normalgrasp detect fused.ply --complete'.")
+    p.add_argument("frames", nargs="+", help="depth images: 16-bit .png (mm), float .npy (m), or .npy/.npz dicts with depth")
+    p.add_argument("--poses", nargs="+", required=True, help="one camera2world file per frame (.npy, .json or text)")
+    p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"), default=None,
+                   help="pinhole intrinsics in pixels (unless the frame files carry them)")
+    p.add_argument("--voxel", type=float, default=0.002, help="TSDF voxel size, m (default 0.002)")
+    p.add_argument("-o", "--output", default="fused.ply", help="output PLY (default fused.ply)")
+    p.set_defaults(run=run_fuse)
+
+
+def run_fuse(args) -> int:
+    import numpy as np
+
+    from .fusion import Frame, fuse
+    from .io import load_camera_pose, read_depth, write_atomic
+
+    if len(args.poses) != len(args.frames):
+        raise _usage(f"--poses needs one pose per frame: {len(args.frames)} frames, {len(args.poses)} poses")
+    if not args.voxel > 0:
+        raise _usage(f"--voxel must be > 0 m, got {args.voxel}")
+    frames = []
+    for depth_path, pose_path in zip(args.frames, args.poses):
+        depth, intrinsics = read_depth(depth_path, args.intrinsics)
+        frames.append(Frame(depth, intrinsics, load_camera_pose(pose_path)))
+    points, normals = fuse(frames, voxel=args.voxel)
+
+    def write(f):
+        header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(points)}\n"
+                  "property float x\nproperty float y\nproperty float z\n"
+                  "property float nx\nproperty float ny\nproperty float nz\nend_header\n")
+        f.write(header.encode())
+        f.write(np.concatenate([points, normals], axis=1).astype("<f4").tobytes())
+
+    write_atomic(args.output, write)
+    if not args.quiet:
+        print(f"{len(frames)} frames -> {len(points)} points -> {args.output}")
+    return 0
+
+
 def _add_plugin(sub, name: str, module: str, extra: str, help_text: str):
     """A subcommand whose implementation lives in an optional subpackage with
     ``add_arguments(parser)`` and ``run(args) -> int``."""
@@ -189,6 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: argparse.ArgumentParser(parents=[common], **kw))
     _add_detect(sub)
     _add_demo(sub)
+    _add_fuse(sub)
     _add_plugin(sub, "view", "normalgrasp.viz.cli", "viz", "view grasps.json as an interactive HTML page or a PNG")
     _add_plugin(sub, "sim", "normalgrasp.sim.cli", "sim", "execute grasps in MuJoCo and measure success")
     return parser

@@ -113,6 +113,6 @@ def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarra
 
     counts = np.zeros(len(grasps2world), dtype=np.int64)
     if len(grasps2world):
-        count_in_boxes(points_world, *grid.arrays(), np.ascontiguousarray(grasps2world[:, :3, :3]),
+        count_in_boxes(*grid.in_cell_order(points_world), *grid.arrays(), np.ascontiguousarray(grasps2world[:, :3, :3]),
                        np.ascontiguousarray(boxes_world(grasps2world, centres)), np.ascontiguousarray(halves), int(limit), counts)
     return counts

@@ -101,7 +101,7 @@ def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, wid
     n_virtual = np.zeros(shape, dtype=np.int32)
     virtual = np.zeros(len(points_world), np.uint8) if virtual is None else np.asarray(virtual, np.uint8)
     kernel(
-        points_world, normals_world, virtual, *grid.arrays(),
+        *grid.in_cell_order(points_world, normals_world, virtual), *grid.arrays(),
         np.ascontiguousarray(samples_world), x, u, v, rotations, np.asarray(widths, dtype=float),
         0.5 * gripper.pad_width, 0.5 * gripper.pad_height, params.contact_depth, params.contact_depth,
         params.min_contact_width, max_contact_width(gripper, params), params.min_contact_points,

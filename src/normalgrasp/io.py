@@ -124,6 +124,36 @@ def intrinsics_tuple(intrinsics) -> tuple:
     return tuple(float(k) for k in K)
 
 
+def read_depth(path, intrinsics=None):
+    """A depth image in metres and its intrinsics from a 16-bit PNG (mm), a float .npy (m), or a
+    .npy/.npz dict with ``depth`` and ``intrinsics_matrix`` / ``intrinsics`` / ``K``."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"depth frame '{path}' not found")
+    if path.suffix.lower() == ".png":
+        return _read_png_depth(path), intrinsics_tuple(intrinsics)
+    try:
+        try:
+            data = np.load(path, allow_pickle=False)
+        except ValueError:
+            data = np.load(path, allow_pickle=True, encoding="latin1")
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"depth frame '{path}' is not a readable NumPy file ({exc})") from None
+    if isinstance(data, np.lib.npyio.NpzFile):
+        data = {k: data[k] for k in data.files}
+    elif data.dtype == object and data.shape == ():
+        data = data.item()
+    if isinstance(data, dict):
+        if "depth" not in data:
+            raise InputError(f"depth frame '{path}' holds keys {sorted(data)}; expected 'depth'")
+        K = data.get("intrinsics_matrix", data.get("intrinsics", data.get("K")))
+        return np.asarray(data["depth"], float), intrinsics_tuple(intrinsics if intrinsics is not None else K)
+    data = np.asarray(data, dtype=float)
+    if data.ndim != 2 or min(data.shape) < 2 or data.shape[1] in (3, 6) and data.shape[0] > 100:
+        raise InputError(f"depth frame '{path}': expected a 2-D depth image, got an array of shape {data.shape}")
+    return data, intrinsics_tuple(intrinsics)
+
+
 def load_camera_pose(path) -> np.ndarray:
     """A 4x4 camera2world transform from .npy, .json ({"camera2world": ...}) or whitespace text."""
     path = Path(path)

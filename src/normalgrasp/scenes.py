@@ -73,10 +73,11 @@ def box_on_table(size=(0.05, 0.07, 0.10), spacing: float = 0.002, yaw: float = 0
     return np.concatenate([bp, tp[keep]]), np.concatenate([bn, tn[keep]])
 
 
-def render_depth(meshes, camera2world, width: int = 640, height: int = 480, fx: float = 525.0, fy: float = 525.0,
-                 noise_at_1m: float = 0.0015, rng=None) -> np.ndarray:
-    """Ray-cast Open3D triangle meshes (world frame) from a pinhole camera; returns camera-frame
-    points ``(n, 3)`` with depth noise ``noise_at_1m * depth^2`` (m), misses dropped."""
+def render_depth_image(meshes, camera2world, width: int = 640, height: int = 480, fx: float = 525.0,
+                       fy: float = 525.0, noise_at_1m: float = 0.0015, rng=None) -> np.ndarray:
+    """Ray-cast Open3D triangle meshes (world frame) from a pinhole camera (principal point at the
+    image centre, OpenCV axes). Returns the depth image ``(height, width)`` in metres, 0 where a
+    ray hits nothing, with noise ``noise_at_1m * depth^2`` (m)."""
     import open3d as o3d
 
     rng = np.random.default_rng(rng)
@@ -86,15 +87,22 @@ def render_depth(meshes, camera2world, width: int = 640, height: int = 480, fx: 
     K = o3d.core.Tensor([[fx, 0, width / 2], [0, fy, height / 2], [0, 0, 1]], dtype=o3d.core.Dtype.Float64)
     world2camera = o3d.core.Tensor(invert_transform(camera2world))
     rays = scene.create_rays_pinhole(K, world2camera, width, height)
-    hit = scene.cast_rays(rays)
-    t = hit["t_hit"].numpy().ravel()
-    dirs = rays.numpy().reshape(-1, 6)[:, 3:]
-    ok = np.isfinite(t)
-    points_world = camera2world[:3, 3] + dirs[ok] * t[ok, None]
-    points_camera = (points_world - camera2world[:3, 3]) @ camera2world[:3, :3]
-    depth = points_camera[:, 2]
-    points_camera *= (1 + rng.normal(0, 1, len(depth)) * noise_at_1m * depth)[:, None]
-    return points_camera
+    t = scene.cast_rays(rays)["t_hit"].numpy()
+    dirs = rays.numpy()[..., 3:]
+    depth = t * (dirs @ camera2world[:3, 2])  # distance along the optical axis
+    depth[~np.isfinite(depth)] = 0.0
+    hit = depth > 0
+    depth[hit] *= 1 + rng.normal(0, 1, int(hit.sum())) * noise_at_1m * depth[hit]
+    return depth
+
+
+def render_depth(meshes, camera2world, width: int = 640, height: int = 480, fx: float = 525.0, fy: float = 525.0,
+                 noise_at_1m: float = 0.0015, rng=None) -> np.ndarray:
+    """:func:`render_depth_image` back-projected: camera-frame points ``(n, 3)``, misses dropped."""
+    from .io import points_from_depth
+
+    depth = render_depth_image(meshes, camera2world, width, height, fx, fy, noise_at_1m, rng)
+    return points_from_depth(depth, (fx, fy, width / 2, height / 2))
 
 
 def box_mesh(size, centre=(0.0, 0.0, 0.0), yaw: float = 0.0):

@@ -23,7 +23,12 @@ class Grid:
     order: np.ndarray  # (n,) int64
 
     def arrays(self) -> tuple:
-        return self.origin, self.cell, self.dims, self.start, self.order
+        """The grid for kernels that read point arrays in cell order (see :meth:`in_cell_order`)."""
+        return self.origin, self.cell, self.dims, self.start, np.arange(len(self.order), dtype=np.int64)
+
+    def in_cell_order(self, *arrays):
+        """The rows of each array in cell order: kernels then read memory front to back."""
+        return tuple(np.ascontiguousarray(a[self.order]) for a in arrays)
 
 
 def build_grid(points_world: np.ndarray, cell: float) -> Grid:
