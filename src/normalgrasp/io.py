@@ -132,24 +132,13 @@ def read_depth(path, intrinsics=None):
         raise InputError(f"depth frame '{path}' not found")
     if path.suffix.lower() == ".png":
         return _read_png_depth(path), intrinsics_tuple(intrinsics)
-    try:
-        try:
-            data = np.load(path, allow_pickle=False)
-        except ValueError:
-            data = np.load(path, allow_pickle=True, encoding="latin1")
-    except (OSError, ValueError, EOFError) as exc:
-        raise InputError(f"depth frame '{path}' is not a readable NumPy file ({exc})") from None
-    if isinstance(data, np.lib.npyio.NpzFile):
-        data = {k: data[k] for k in data.files}
-    elif data.dtype == object and data.shape == ():
-        data = data.item()
+    data = _load_numpy(path, "depth frame")
     if isinstance(data, dict):
         if "depth" not in data:
             raise InputError(f"depth frame '{path}' holds keys {sorted(data)}; expected 'depth'")
-        K = data.get("intrinsics_matrix", data.get("intrinsics", data.get("K")))
-        return np.asarray(data["depth"], float), intrinsics_tuple(intrinsics if intrinsics is not None else K)
+        return np.asarray(data["depth"], float), intrinsics_tuple(_dict_intrinsics(data, intrinsics))
     data = np.asarray(data, dtype=float)
-    if data.ndim != 2 or min(data.shape) < 2 or data.shape[1] in (3, 6) and data.shape[0] > 100:
+    if data.ndim != 2 or min(data.shape) < 2:
         raise InputError(f"depth frame '{path}': expected a 2-D depth image, got an array of shape {data.shape}")
     return data, intrinsics_tuple(intrinsics)
 
@@ -236,22 +225,34 @@ def _read_png_depth(path: Path) -> np.ndarray:
     return image.astype(float) * 0.001
 
 
-def _read_numpy(path: Path, intrinsics):
+def _load_numpy(path: Path, what: str):
+    """An array, or a dict for .npz files and pickled dicts (as 6-DOF GraspNet's demo frames)."""
     try:
         try:
             data = np.load(path, allow_pickle=False)
-        except ValueError:  # object arrays (a pickled dict, as 6-DOF GraspNet's demo frames)
+        except ValueError:  # object arrays: a pickled dict
             data = np.load(path, allow_pickle=True, encoding="latin1")
     except (OSError, ValueError, EOFError) as exc:
-        raise InputError(f"input '{path}' is not a readable NumPy file ({exc})") from None
+        raise InputError(f"{what} '{path}' is not a readable NumPy file ({exc})") from None
     if isinstance(data, np.lib.npyio.NpzFile):
-        data = {k: data[k] for k in data.files}
-    elif data.dtype == object and data.shape == ():
-        data = data.item()
+        return {k: data[k] for k in data.files}
+    if data.dtype == object and data.shape == ():
+        return data.item()
+    return data
+
+
+def _dict_intrinsics(data: dict, intrinsics):
+    """Intrinsics given by the user, else those stored with the depth image."""
+    if intrinsics is not None:
+        return intrinsics
+    return data.get("intrinsics_matrix", data.get("intrinsics", data.get("K")))
+
+
+def _read_numpy(path: Path, intrinsics):
+    data = _load_numpy(path, "input")
     if isinstance(data, dict):
         if "depth" in data:
-            K = data.get("intrinsics_matrix", data.get("intrinsics", data.get("K", intrinsics)))
-            return points_from_depth(data["depth"], intrinsics if intrinsics is not None else K), None
+            return points_from_depth(data["depth"], _dict_intrinsics(data, intrinsics)), None
         if "points" in data:
             return np.asarray(data["points"], dtype=float), data.get("normals")
         raise InputError(f"input '{path}' holds keys {sorted(data)}; expected 'points' or 'depth' (+ intrinsics)")
