@@ -10,7 +10,7 @@ import numpy as np
 import numba
 from numba import njit, prange
 
-numba.config.THREADING_LAYER = "workqueue"  # always present; TBB here is too old and warns
+numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue"]  # skip TBB: old TBB builds only warn
 
 
 @njit(cache=True, inline="always")
@@ -45,6 +45,7 @@ def farthest_point_indices(points, k, first):
 
 @njit(cache=True, inline="always")
 def _cell_range(lo, hi, origin, cell, dims, d):
+    """Cells ``[a, b]`` of axis ``d`` overlapping ``[lo, hi]``, clipped to the grid (a > b: none)."""
     a = int(math.floor((lo - origin[d]) / cell))
     b = int(math.floor((hi - origin[d]) / cell))
     return max(a, 0), min(b, dims[d] - 1)
@@ -62,7 +63,7 @@ def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
     return ex * ex + ey * ey + ez * ez <= reach2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tube_cell_bound(p, x, s_lo, s_hi, r, origin, cell, dims):
     """An upper bound on the cells :func:`_tube_cells` can return (those of the tube's box)."""
     reach = r + 0.8661 * cell
@@ -75,7 +76,7 @@ def _tube_cell_bound(p, x, s_lo, s_hi, r, origin, cell, dims):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
     """Fill ``keys`` with the non-empty cells that may hold points within ``r`` of the segment
     ``p + s x``, ``s`` in ``[-s_lo, s_hi]``; returns how many. The cells are walked slab by slab
@@ -126,7 +127,7 @@ def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
     return n
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                   samples, xaxes, uaxes, vaxes, n_rot, widths,
                   half_y, half_z, margin, depth, min_width, max_width, min_points,
@@ -152,19 +153,24 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
         x = xaxes[i]
         u = uaxes[i]
         v = vaxes[i]
+        if x[0] * x[0] + x[1] * x[1] + x[2] * x[2] < 0.25:  # no closing axis (normals cancel out)
+            for j in range(n_rot):
+                for k in range(k_count):
+                    status[i, j, k] = 1
+            continue
         keys = np.empty(_tube_cell_bound(p, x, margin, w_max, r, origin, cell, dims), dtype=np.int64)
         n_keys = _tube_cells(p, x, margin, w_max, r, origin, cell, dims, start, keys)
         total = 0
-        for c in range(n_keys):
-            total += start[keys[c] + 1] - start[keys[c]]
+        for kc in range(n_keys):
+            total += start[keys[kc] + 1] - start[keys[kc]]
         ss = np.empty(total)
         aa = np.empty(total)
         bb = np.empty(total)
         nx = np.empty(total)
         vv = np.empty(total, dtype=np.int64)
         n = 0
-        for c in range(n_keys):
-            for t in range(start[keys[c]], start[keys[c] + 1]):
+        for kc in range(n_keys):
+            for t in range(start[keys[kc]], start[keys[kc] + 1]):
                 q = order[t]
                 dx = points[q, 0] - p[0]
                 dy = points[q, 1] - p[1]
@@ -252,7 +258,7 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                 score[i, j, k] = 0.5 * (sum_l / nl + sum_r / nr)
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def count_in_boxes(points, origin, cell, dims, start, order, rotations, centres, halves, limit, counts):
     """Count points inside oriented boxes, per candidate; stop counting past ``limit``.
 
@@ -269,9 +275,13 @@ def count_in_boxes(points, origin, cell, dims, start, order, rotations, centres,
             if h[0] <= 0.0 or h[1] <= 0.0 or h[2] <= 0.0:
                 continue
             ranges = np.empty((3, 2), dtype=np.int64)
+            outside = False
             for d in range(3):
                 e = abs(R[d, 0]) * h[0] + abs(R[d, 1]) * h[1] + abs(R[d, 2]) * h[2]
                 ranges[d, 0], ranges[d, 1] = _cell_range(c[d] - e, c[d] + e, origin, cell, dims, d)
+                outside = outside or ranges[d, 0] > ranges[d, 1]
+            if outside:  # the box misses the grid (and the z slice below would read past it)
+                continue
             for ci in range(ranges[0, 0], ranges[0, 1] + 1):
                 if total > limit:
                     break

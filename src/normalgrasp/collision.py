@@ -32,7 +32,11 @@ class CollisionParams:
     approach_axis, approach_cone : keep only grasps whose approach direction (the way the hand
     moves) is within ``approach_cone`` rad of ``approach_axis`` (world frame), e.g. (0, 0, -1)
     and 0.8 for roughly top-down grasps; None keeps every direction. An approach from below the
-    table is always rejected: the palm, extended back along the approach, must stay above it."""
+    table is always rejected: the palm, extended back along the approach, must stay above it.
+    max_occluded : on a single view, a pad whose contacts are all observed points must not sit
+    where the camera's view was blocked by a surface in front of it (it would be inside the
+    unseen object): above this fraction of the pad's volume hidden that way, the grasp is
+    rejected (1 disables the check)."""
 
     max_points: int = 3
     approach_distance: float = 0.10
@@ -41,6 +45,7 @@ class CollisionParams:
     exhaustive: bool = False
     approach_axis: "tuple | None" = None
     approach_cone: float = 3.1416
+    max_occluded: float = 0.25
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -65,6 +70,25 @@ def within_cone(grasps2world: np.ndarray, params: CollisionParams) -> np.ndarray
     axis = np.asarray(params.approach_axis, dtype=float)
     axis /= np.linalg.norm(axis)
     return grasps2world[:, :3, 2] @ axis >= np.cos(params.approach_cone) - 1e-12
+
+
+def pad_samples(gripper, widths: np.ndarray) -> np.ndarray:
+    """18 points ``(n, 18, 3)`` spread through the right pad's volume at contact, gripper frame."""
+    t, pw, ph = gripper.finger_thickness, gripper.pad_width, gripper.pad_height
+    gx, gy, gz = np.meshgrid([0.25 * t, 0.75 * t], [-pw / 3, 0.0, pw / 3], [-ph / 3, 0.0, ph / 3], indexing="ij")
+    local = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+    out = np.repeat(local[None], len(widths), axis=0)
+    out[:, :, 0] += 0.5 * np.asarray(widths)[:, None]
+    return out
+
+
+def occluded_fraction(grasps2world: np.ndarray, widths: np.ndarray, gripper, free_space, margin: float) -> np.ndarray:
+    """Fraction of the right pad's volume that the camera's view of a nearer surface hides."""
+    if len(widths) == 0:
+        return np.zeros(0)
+    local = pad_samples(gripper, widths)
+    world = np.einsum("nij,nkj->nki", grasps2world[:, :3, :3], local) + grasps2world[:, None, :3, 3]
+    return free_space.occluded(world.reshape(-1, 3), margin).reshape(len(widths), -1).mean(axis=1)
 
 
 def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams):

@@ -40,71 +40,102 @@ class CompletionParams:
             raise ConfigError("completion.angular_bin must be > 0 rad and free_space_margin >= 0 m")
 
 
-def complete(points_world, normals_world, object_ids, plane, camera_position_world, observed_world, params: CompletionParams):
+def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSpace | None", params: CompletionParams):
     """Virtual points and normals ``(m, 3)`` completing each object of ``points_world``.
 
     object_ids : (n,) object of each point (-1: none). plane : the table plane (its normal is the
-    vertical). observed_world : (k, 3) every point the camera saw (table included), for the
-    free-space test. Returns ``(points, normals, object_ids)`` of the added points.
+    vertical). free_space : what the camera saw (:class:`FreeSpace`), or None for a cloud that is
+    not a single view. Returns ``(points, normals, object_ids)`` of the added points.
+
+    The vertical axis stands at the centre of the object's footprint as seen from above. Across
+    the line of sight that is well measured (the silhouette); along it the far side is hidden, so
+    the centre is moved away from the camera as far as the free space allows (the turned points
+    must stay hidden), but no farther than would make the footprint as deep as it is wide.
+    A far side guessed too far only widens the grasp; one guessed too near puts a finger inside.
     """
     empty = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64))
-    if params.method == "none" or plane is None or not (object_ids >= 0).any():
+    if params.method == "none" or plane is None or free_space is None or not (object_ids >= 0).any():
         return empty
     from .frames import perpendicular_basis
 
     up = plane.normal
-    view = points_world[object_ids >= 0].mean(axis=0) - camera_position_world
-    e1 = view - (view @ up) * up  # the horizontal viewing direction: the footprint box follows the camera
+    view = points_world[object_ids >= 0].mean(axis=0) - free_space.camera
+    e1 = view - (view @ up) * up  # the horizontal line of sight: the footprint box follows the camera
     if np.linalg.norm(e1) < 1e-6:
         e1 = perpendicular_basis(up[None, :])[0][0]
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(up, e1)
+    hidden = free_space
     out_p, out_n, out_id = [], [], []
     for obj in np.unique(object_ids[object_ids >= 0]):
         members = object_ids == obj
         p, n = points_world[members], normals_world[members]
         uv = np.stack([p @ e1, p @ e2], axis=1)
-        centre_uv = 0.5 * (uv.min(axis=0) + uv.max(axis=0))
-        centre = centre_uv[0] * e1 + centre_uv[1] * e2
-        # half a turn about the vertical through the centre: horizontal components flip
-        horizontal = (p - centre) - np.outer((p - centre) @ up, up)
-        q = p - 2 * horizontal
-        m = n - 2 * (n - np.outer(n @ up, up))
-        out_p.append(q)
-        out_n.append(m)
-        out_id.append(np.full(len(q), obj))
-    q, m, ids = np.concatenate(out_p), np.concatenate(out_n), np.concatenate(out_id)
-    keep = _not_seen_through(q, camera_position_world, observed_world, params)
-    return q[keep], m[keep], ids[keep]
+        lo, hi = uv.min(axis=0), uv.max(axis=0)
+        centre = 0.5 * (lo[0] + hi[0]) * e1 + 0.5 * (lo[1] + hi[1]) * e2
+        m = n - 2 * (n - np.outer(n @ up, up))  # normals turned half a turn about the vertical
+        deepest = max(0.0, 0.5 * ((hi[1] - lo[1]) - (hi[0] - lo[0])))
+        best_q, best_keep = None, None
+        for shift in np.arange(0.0, deepest + 1e-9, SHIFT_STEP) if deepest > 0 else [0.0]:
+            q = _turn(p, centre + shift * e1, up)
+            keep = hidden(q)
+            if best_keep is None:
+                floor = 1.0 - keep.mean()
+            elif 1.0 - keep.mean() > floor + MAX_EXTRA_SEEN:
+                break
+            best_q, best_keep = q, keep
+        out_p.append(best_q[best_keep])
+        out_n.append(m[best_keep])
+        out_id.append(np.full(int(best_keep.sum()), obj))
+    return np.concatenate(out_p), np.concatenate(out_n), np.concatenate(out_id)
 
 
-def _not_seen_through(points_world, camera_world, observed_world, params: CompletionParams) -> np.ndarray:
-    """True where the camera's ray through a point does not end clearly behind it."""
-    axis = observed_world.mean(axis=0) - camera_world
-    axis /= np.linalg.norm(axis)
-    from .frames import perpendicular_basis
+SHIFT_STEP = 0.002  # m, steps of the search for the far side
+MAX_EXTRA_SEEN = 0.02  # fraction of turned points allowed to fall in seen-empty space beyond the first guess
 
-    a, b = (v[0] for v in perpendicular_basis(axis[None, :]))
 
-    def bins(p):
-        d = p - camera_world
-        r = np.linalg.norm(d, axis=1)
-        f = d @ axis
-        return np.floor(np.arctan2(d @ a, f) / params.angular_bin).astype(np.int64), \
-            np.floor(np.arctan2(d @ b, f) / params.angular_bin).astype(np.int64), r
+def _turn(points_world, centre_world, up):
+    """Points turned half a turn about the vertical line through ``centre_world``."""
+    d = points_world - centre_world
+    horizontal = d - np.outer(d @ up, up)
+    return points_world - 2 * horizontal
 
-    oi, oj, orange = bins(observed_world)
-    vi, vj, vrange = bins(points_world)
-    lo_i, lo_j = min(oi.min(), vi.min()), min(oj.min(), vj.min())
-    width = max(oj.max(), vj.max()) - lo_j + 1
-    okey = (oi - lo_i) * width + (oj - lo_j)
-    vkey = (vi - lo_i) * width + (vj - lo_j)
-    order = np.argsort(okey, kind="stable")
-    okey_sorted = okey[order]
-    uniq, first = np.unique(okey_sorted, return_index=True)
-    near = np.minimum.reduceat(orange[order], first)  # where each bin's rays stop
-    pos = np.searchsorted(uniq, vkey)
-    pos_c = np.minimum(pos, len(uniq) - 1)
-    seen = (pos < len(uniq)) & (uniq[pos_c] == vkey)
-    seen_through = seen & (near[pos_c] > vrange + params.free_space_margin)
-    return ~seen_through
+
+class FreeSpace:
+    """Which points the camera could not have seen: those whose ray does not end clearly behind
+    them. Rays are binned by direction (``angular_bin`` rad) and each bin keeps its nearest
+    observed range."""
+
+    def __init__(self, camera_world, observed_world, params: CompletionParams):
+        from .frames import perpendicular_basis
+
+        self.camera, self.params = camera_world, params
+        axis = observed_world.mean(axis=0) - camera_world
+        self.axis = axis / np.linalg.norm(axis)
+        self.a, self.b = (v[0] for v in perpendicular_basis(self.axis[None, :]))
+        keys, ranges = self._bins(observed_world)
+        order = np.argsort(keys, kind="stable")
+        self.keys, first = np.unique(keys[order], return_index=True)
+        self.near = np.minimum.reduceat(ranges[order], first)  # where each bin's rays stop
+
+    def _bins(self, p):
+        d = p - self.camera
+        f = d @ self.axis
+        i = np.floor(np.arctan2(d @ self.a, f) / self.params.angular_bin).astype(np.int64)
+        j = np.floor(np.arctan2(d @ self.b, f) / self.params.angular_bin).astype(np.int64)
+        return (i + (1 << 20)) * (1 << 21) + (j + (1 << 20)), np.linalg.norm(d, axis=1)
+
+    def _lookup(self, points_world):
+        keys, ranges = self._bins(points_world)
+        pos = np.minimum(np.searchsorted(self.keys, keys), len(self.keys) - 1)
+        return self.keys[pos] == keys, self.near[pos], ranges
+
+    def __call__(self, points_world) -> np.ndarray:
+        """True where the camera did not see past the point (hidden, or on a surface)."""
+        seen, near, ranges = self._lookup(points_world)
+        return ~(seen & (near > ranges + self.params.free_space_margin))
+
+    def occluded(self, points_world, margin: float) -> np.ndarray:
+        """True where the camera's ray stopped at a surface more than ``margin`` in front of the point."""
+        seen, near, ranges = self._lookup(points_world)
+        return seen & (near < ranges - margin)

@@ -65,13 +65,15 @@ class Candidates:
     """Grasp candidates that closed on two contacts, in the world frame.
 
     grasps2world : (n, 4, 4); widths : (n,) contact width, m; openings : (n,) pre-grasp opening, m;
-    scores : (n,); sample, rotation, width_index : (n,) int, where each came from.
+    scores : (n,); completed : (n,) bool, a pad touches points added by completion;
+    sample, rotation, width_index : (n,) int, where each came from.
     """
 
     grasps2world: np.ndarray
     widths: np.ndarray
     openings: np.ndarray
     scores: np.ndarray
+    completed: np.ndarray
     sample: np.ndarray
     rotation: np.ndarray
     width_index: np.ndarray
@@ -123,7 +125,7 @@ def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v
     guessed = np.zeros(len(i), bool) if n_virtual is None else n_virtual[i, j, k] > 0
     clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
     openings = np.minimum(widths + 2 * clearance, gripper.max_opening)
-    return Candidates(poses, widths, openings, score[i, j, k], i, j, k)
+    return Candidates(poses, widths, openings, score[i, j, k], guessed, i, j, k)
 
 
 def close_one(points_world, sample_world, closing, y_axis, approach, width, gripper, params: ContactParams):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -10,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .collision import above_plane, count_points_in_hand, hand_boxes, within_cone
-from .completion import complete
+from .collision import above_plane, count_points_in_hand, hand_boxes, occluded_fraction, within_cone
+from .completion import FreeSpace, complete
 from .config import DetectorConfig
 from .contacts import STATUS, Candidates, candidates_from_contacts, close_fingers, close_one
 from .errors import InputError
@@ -235,15 +234,15 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     rep.stage("normals", len(points_world), len(points_world), source=normals_source)
 
     completion = config.completion
-    if config.normals.orientation != "camera":
-        completion = dataclasses.replace(completion, method="none")  # a complete cloud needs none
+    single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
+    free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, completion) if single_view else None
     added, added_normals, added_ids = complete(points_world, normals_world, scene.object_ids, scene.plane,
-                                               cloud.camera_position_world, cloud.points_world, completion)
+                                               free_space, completion)
     n_seen = len(points_world)
     if len(added):
         points_world = np.ascontiguousarray(np.concatenate([points_world, added]))
         normals_world = np.ascontiguousarray(np.concatenate([normals_world, added_normals]))
-    rep.stage("completion", n_seen, len(points_world), method=completion.method, added=len(added))
+    rep.stage("completion", n_seen, len(points_world), method=completion.method if single_view else "none", added=len(added))
 
     from scipy.spatial import cKDTree
 
@@ -277,9 +276,15 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     centres, halves = hand_boxes(g, cands.widths, cands.openings, p)
     plane_ok = above_plane(cands.grasps2world, centres, halves, scene.plane, p.plane_clearance)
     cone_ok = within_cone(cands.grasps2world, p)
+    check_view = free_space is not None and p.max_occluded < 1
 
     def is_free(idx):
         ok = plane_ok[idx] & cone_ok[idx]
+        if check_view:
+            seen = ok & ~cands.completed[idx]
+            hidden = occluded_fraction(cands.grasps2world[idx[seen]], cands.widths[idx[seen]], g, free_space,
+                                       p.contact_tolerance)
+            ok[np.flatnonzero(seen)] = hidden <= p.max_occluded
         if reachable is not None and ok.any():
             mask = np.asarray(reachable(cands.grasps2world[idx[ok]]), dtype=bool)
             if mask.shape != (int(ok.sum()),):
