@@ -10,7 +10,7 @@ import numpy as np
 import numba
 from numba import njit, prange
 
-numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue"]  # skip TBB: old TBB builds only warn
+numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # TBB last: old TBB builds warn
 
 
 @njit(cache=True, inline="always")
