@@ -63,6 +63,15 @@ def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
     return ex * ex + ey * ey + ez * ez <= reach2
 
 
+@njit(cache=True, inline="always")
+def _footprint(a, b, c, s, half_y, half_z):
+    """1 if footprint coordinates ``(a, b)`` turned by the angle of cosine c and sine s lie in the
+    pad's ``2 half_y x 2 half_z`` face, else 2."""
+    yy = a * c + b * s
+    zz = -a * s + b * c
+    return 1 if abs(yy) <= half_y and abs(zz) <= half_z else 2
+
+
 @njit(cache=True, error_model="numpy")
 def _tube_cell_bound(p, x, s_lo, s_hi, r, origin, cell, dims):
     """An upper bound on the cells :func:`_tube_cells` can return (those of the tube's box)."""
@@ -189,44 +198,59 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                 vv[n] = virtual[q]
                 n += 1
         srt = np.argsort(ss[:n])
-        fs = np.empty(n)
-        fnx = np.empty(n)
-        fv = np.empty(n, dtype=np.int64)
+        gs, ga, gb, gnx, gv = ss[srt], aa[srt], bb[srt], nx[srt], vv[srt]  # by s, along the closing axis
+        ends = np.empty(k_count, dtype=np.int64)  # ends[k]: how many points have s <= widths[k]
+        e = 0
+        for k in range(k_count):
+            while e < n and gs[e] <= widths[k]:
+                e += 1
+            ends[k] = e
+        mark = np.empty(n, dtype=np.int8)  # per rotation: 0 not yet tested, 1 in the footprint, 2 not
         for j in range(n_rot):
             theta = 2.0 * math.pi * j / n_rot
             c = math.cos(theta)
             sn = math.sin(theta)
-            nf = 0
+            mark[:] = 0
+            # the left pad stops at the first point in the footprint ...
+            first = -1
             for t in range(n):
-                q = srt[t]
-                yy = aa[q] * c + bb[q] * sn
-                zz = -aa[q] * sn + bb[q] * c
-                if abs(yy) <= half_y and abs(zz) <= half_z:
-                    fs[nf] = ss[q]
-                    fnx[nf] = nx[q]
-                    fv[nf] = vv[q]
-                    nf += 1
-            if nf == 0:
+                mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
+                if mark[t] == 1:
+                    first = t
+                    break
+            if first < 0:
                 for k in range(k_count):
                     status[i, j, k] = 1
                 continue
-            low = fs[0]
+            low = gs[first]
             nl = 0
             sum_l = 0.0
             virt_l = 0
-            while nl < nf and fs[nl] <= low + depth:
-                sum_l += point_score(fnx[nl])  # left pad normal is +x
-                virt_l += fv[nl]
-                nl += 1
+            t = first
+            while t < n and gs[t] <= low + depth:  # ... and touches the footprint points within depth of it
+                if mark[t] == 0:
+                    mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
+                if mark[t] == 1:
+                    sum_l += point_score(gnx[t])  # left pad normal is +x
+                    virt_l += gv[t]
+                    nl += 1
+                t += 1
             prev = -1e300
-            hi = 0
             for k in range(k_count):
-                while hi < nf and fs[hi] <= widths[k]:
-                    hi += 1
-                if hi == 0:
+                # the right pad stops at the last footprint point within the nominal width
+                last = -1
+                t = ends[k] - 1
+                while t >= first:
+                    if mark[t] == 0:
+                        mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
+                    if mark[t] == 1:
+                        last = t
+                        break
+                    t -= 1
+                if last < 0:
                     status[i, j, k] = 1
                     continue
-                high = fs[hi - 1]
+                high = gs[last]
                 s_min[i, j, k] = low
                 s_max[i, j, k] = high
                 if high == prev:
@@ -240,14 +264,18 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                 if width > max_width:
                     status[i, j, k] = 4
                     continue
-                lo = hi - 1
                 sum_r = 0.0
+                nr = 0
                 virt = virt_l
-                while lo >= 0 and fs[lo] >= high - depth:
-                    sum_r += point_score(-fnx[lo])  # right pad normal is -x
-                    virt += fv[lo]
-                    lo -= 1
-                nr = hi - 1 - lo
+                t = last
+                while t >= 0 and gs[t] >= high - depth:
+                    if mark[t] == 0:
+                        mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
+                    if mark[t] == 1:
+                        sum_r += point_score(-gnx[t])  # right pad normal is -x
+                        virt += gv[t]
+                        nr += 1
+                    t -= 1
                 n_left[i, j, k] = nl
                 n_right[i, j, k] = nr
                 n_virtual[i, j, k] = virt

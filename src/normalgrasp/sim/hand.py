@@ -11,8 +11,8 @@ origin between the pads):
   ``finger_force``, so each pad presses with up to that force; an equality keeps the fingers
   symmetric, as in a Franka or Robotiq gripper.
 
-The pads have contact priority 1, so pad-object contacts use the pad friction and condim
-instead of MuJoCo's max-of-both rule.
+Every hand geom (pads, finger bodies, palm: one material) has contact priority 1, so its
+contacts use the pad friction and condim instead of MuJoCo's max-of-both rule.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def hand_xml(gripper: GripperGeometry, params: SimParams) -> dict:
     """MJCF fragments ``{'worldbody', 'equality', 'tendon', 'actuator'}`` of the hand."""
     boxes = gripper.boxes(0.0)  # at zero opening the finger bodies' frames coincide with the hand's
     p = params
-    friction = f"{p.pad_friction} {p.torsional_friction} {p.rolling_friction}"
+    contact = f'friction="{p.pad_friction} {p.torsional_friction} {p.rolling_friction}" condim="{p.condim}" priority="1"'
     palm_c, palm_s = boxes["palm"]
     fingers = []
     for side, sign in (("left", -1.0), ("right", 1.0)):
@@ -46,16 +46,16 @@ def hand_xml(gripper: GripperGeometry, params: SimParams) -> dict:
             f'<joint name="finger_{side}" type="slide" axis="{_v([sign, 0, 0])}" range="0 {0.5 * gripper.max_opening:.6g}" '
             f'damping="{p.finger_damping}" solreflimit="{_v(p.limit_solref)}"/>'
             f'<geom name="finger_{side}" type="box" pos="{_v(fc)}" size="{_v(0.5 * fs)}" mass="{0.5 * p.finger_mass}" '
-            f'friction="{friction}" rgba="0.3 0.3 0.35 1"/>'
+            f'{contact} rgba="0.3 0.3 0.35 1"/>'
             f'<geom name="pad_{side}" type="box" pos="{_v(pc)}" size="{_v(0.5 * ps)}" mass="{0.5 * p.finger_mass}" '
-            f'friction="{friction}" condim="{p.condim}" priority="1" rgba="0.9 0.5 0.1 1"/>'
+            f'{contact} rgba="0.9 0.5 0.1 1"/>'
             "</body>"
         )
     body = (
         f'<body name="hand_target" mocap="true" pos="{_v(HAND_PARK)}"/>'
         f'<body name="hand" pos="{_v(HAND_PARK)}" gravcomp="1"><freejoint name="hand"/>'
         f'<geom name="palm" type="box" pos="{_v(palm_c)}" size="{_v(0.5 * palm_s)}" mass="{p.palm_mass}" '
-        f'friction="{friction}" rgba="0.3 0.3 0.35 1"/>'
+        f'{contact} rgba="0.3 0.3 0.35 1"/>'
         + "".join(fingers) + "</body>"
     )
     return {

@@ -19,8 +19,10 @@ class SimParams:
 
     timestep : MuJoCo time step, s.
     integrator, solver, iterations, cone, impratio : MuJoCo solver settings.
-    pad_friction : sliding friction of the finger pads; the pads have a higher contact
-        priority, so this value (not MuJoCo's max rule) governs pad-object contacts.
+    noslip_iterations : MuJoCo's no-slip post-pass, which removes the slow creep that soft
+        friction constraints otherwise allow under a steady load (0 disables it).
+    pad_friction : sliding friction of the hand's geoms (pads, finger bodies, palm); they have a
+        higher contact priority, so this value (not MuJoCo's max rule) governs hand contacts.
     object_friction, table_friction : sliding friction of the object and the table (object-table
         contacts use the larger of the two).
     torsional_friction, rolling_friction : the other two coefficients of ``condim`` 4/6 contacts.
@@ -49,6 +51,7 @@ class SimParams:
     iterations: int = 50
     cone: str = "elliptic"
     impratio: float = 10.0
+    noslip_iterations: int = 10
     pad_friction: float = 0.5
     object_friction: float = 0.5
     table_friction: float = 0.5
@@ -61,7 +64,7 @@ class SimParams:
     finger_mass: float = 0.1
     palm_mass: float = 0.7
     default_density: float = 500.0
-    weld_solref: tuple = (0.01, 1.0)
+    weld_solref: tuple = (0.004, 1.0)
     limit_solref: tuple = (0.005, 1.0)
     settle_time: float = 1.0
     approach_distance: float = 0.10

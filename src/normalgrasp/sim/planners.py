@@ -15,7 +15,7 @@ import numpy as np
 
 from ..config import DetectorConfig
 from ..errors import ConfigError
-from ..frames import transform_points
+from ..frames import invert_transform, transform_points
 from .sensor import SensedCloud
 
 PLANNERS = ("normalgrasp", "random")
@@ -49,6 +49,23 @@ def plan(planner: str, cloud: SensedCloud, config: DetectorConfig, count: int, r
     if planner == "random":
         return _random(cloud, config, count, rng)
     raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}, got '{planner}'")
+
+
+def warm_up(config: DetectorConfig) -> None:
+    """Run the detector once on a small synthetic scene (a box on a plane), so that loading its
+    compiled kernels is not counted in the first trial's planning time."""
+    from ..pipeline import detect
+
+    rng = np.random.default_rng(0)
+    table = np.c_[rng.uniform(-0.2, 0.2, (3000, 2)), np.zeros(3000)]
+    box = rng.uniform([-0.03, -0.03, 0.0], [0.03, 0.03, 0.08], (1500, 3))
+    side = rng.integers(0, 2, 1500)
+    box[np.arange(1500), side] = np.where(rng.random(1500) < 0.5, -0.03, 0.03)
+    camera2world = np.eye(4)
+    camera2world[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    camera2world[:3, 3] = [0.0, 0.0, 0.8]
+    points_camera = transform_points(invert_transform(camera2world), np.vstack([table, box]))
+    detect(points_camera, config=config, camera2world=camera2world)
 
 
 def _detector(cloud: SensedCloud, config: DetectorConfig, count: int) -> Plan:

@@ -159,6 +159,11 @@ class Scene:
         T[:3, 3] = self.data.xpos[self.body]
         return T
 
+    def unstable(self) -> bool:
+        """True when MuJoCo flagged a NaN/inf/huge state since the last reset (it then resets the data)."""
+        w = self._mujoco.mjtWarning
+        return any(self.data.warning[k].number > 0 for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC))
+
     def step(self, seconds: float) -> None:
         n = max(1, int(round(seconds / self.params.timestep)))
         self._mujoco.mj_step(self.model, self.data, nstep=n)
@@ -208,7 +213,7 @@ def scene_xml(obj: ObjectAsset, gripper: GripperGeometry, params: SimParams) -> 
     return f"""<mujoco model="normalgrasp-sim">
 <compiler angle="radian" autolimits="true"/>
 <option timestep="{p.timestep}" integrator="{p.integrator}" solver="{p.solver}" iterations="{p.iterations}"
- cone="{p.cone}" impratio="{p.impratio}" gravity="0 0 -9.81"><flag multiccd="enable"/></option>
+ cone="{p.cone}" impratio="{p.impratio}" noslip_iterations="{p.noslip_iterations}" gravity="0 0 -9.81"><flag multiccd="enable"/></option>
 <asset>{''.join(assets)}</asset>
 <worldbody>
 <geom name="table" type="box" pos="0 0 {-t[2]}" size="{t[0]} {t[1]} {t[2]}"

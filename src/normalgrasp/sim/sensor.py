@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, require
 from ..frames import invert_transform, transform_points
 
 MODES = ("partial", "complete")
@@ -160,7 +160,7 @@ def sense(render_mesh, object2world: np.ndarray, table_half: tuple, camera2world
 
 def _complete(render_mesh, object2world, world2camera, pts, is_object, params: SensorParams, rng):
     """Object points sampled on the whole render mesh surface plus noise; the view's table points kept."""
-    trimesh = __import__("trimesh")
+    trimesh = require("trimesh", "sim")
     area = float(render_mesh.area)
     count = int(min(params.complete_max_points, max(500, area / params.complete_spacing ** 2)))
     samples, _ = trimesh.sample.sample_surface(render_mesh, count, seed=int(rng.integers(2**31)))

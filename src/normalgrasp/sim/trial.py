@@ -9,7 +9,11 @@ Execution of one grasp ``gripper2world`` with opening ``o``:
    ``min_closed_opening`` or a pad not touching the object is an *empty close*;
 3. the hand lifts ``lift_height`` at ``lift_speed`` and holds still for ``hold_time``;
 4. success: the object's centre of mass ends at least ``success_height`` above its start and
-   both pads still touch it; otherwise the trial is a *slip*.
+   both pads still touch it; otherwise the trial is a *slip* (this includes an object that turns
+   in the grasp until its centre of mass is lower).
+
+When MuJoCo reports a diverging state (NaN or huge velocities; it then resets the data), the
+grasp fails as *unstable*: a failure of the simulation, reported apart from the four above.
 
 A trial with no grasp from the planner fails as *no grasp*.
 """
@@ -27,7 +31,7 @@ from .planners import plan
 from .scene import TABLE_HALF, ObjectAsset, Scene, random_placement
 from .sensor import SensorParams, random_camera, sense
 
-REASONS = ("no grasp", "collision on approach", "empty close", "slip")
+REASONS = ("no grasp", "collision on approach", "empty close", "slip", "unstable")
 SETTLE_AT_POSE = 0.1  # s the hand rests at the grasp pose before closing
 
 
@@ -74,6 +78,8 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
     hand.close(data)
     scene.step(p.close_time)
     closed = hand.opening(data)
+    if scene.unstable():
+        return Outcome(False, "unstable", 0.0, closed, "simulation diverged while closing")
     if closed < p.min_closed_opening or not all(hand.pads_touching(data, scene.object_geoms)):
         return Outcome(False, "empty close", float(data.xipos[scene.body][2] - start[2]), closed)
     top = data.mocap_pos[hand.mocap].copy()
@@ -82,6 +88,8 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
         hand.move_target(data, top + [0.0, 0.0, p.lift_height * i / n])
         mujoco.mj_step(model, data)
     scene.step(p.hold_time)
+    if scene.unstable():
+        return Outcome(False, "unstable", 0.0, hand.opening(data), "simulation diverged while lifting or holding")
     lift = float(data.xipos[scene.body][2] - start[2])
     held = all(hand.pads_touching(data, scene.object_geoms))
     ok = held and lift >= p.success_height

@@ -1,0 +1,278 @@
+"""The benchmark: every object x ``trials`` placements, trials in worker processes.
+
+The detector is imported before the workers fork, so every trial of a run uses the same code.
+Each trial runs in its own forked process (``workers`` at a time), so a crash inside one trial
+(for example a segmentation fault in a compiled kernel) is recorded as that trial's failure,
+reason ``crash``, instead of ending the benchmark. Placements, camera poses and sensor noise
+are drawn from ``SeedSequence([seed, object index, trial index])``: the same seed gives the
+same scenes for every planner and mode.
+
+Outputs in ``out_dir``: ``results.json`` (every trial and all parameters), ``report.md``
+(tables shaped like thesis Table 4.2, success per colour band, failure reasons, parameters)
+and ``success_rate.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import time
+from collections import Counter
+from multiprocessing.connection import wait
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__, pipeline
+from ..config import DetectorConfig
+from ..errors import ConfigError
+from .params import SimParams
+from .planners import PLANNERS, warm_up
+from .scene import list_objects, load_object, read_masses, random_placement
+from .sensor import MODES, SensorParams
+from .trial import REASONS, detector_config, run_trial
+
+TRIAL_TIMEOUT = 600.0  # s; a trial running longer is stopped and recorded as 'timeout'
+BANDS = ("green", "light green", "yellow", "orange", "red", "random")
+
+
+def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: int = 0, out_dir="results",
+                  planner: str = "normalgrasp", workers: int = 2, attempts: int = 1, objects=None,
+                  params: SimParams = SimParams(), sensor: SensorParams = SensorParams(),
+                  config: "DetectorConfig | None" = None, progress=None) -> dict:
+    """Run the benchmark and write its outputs; returns the ``results.json`` content.
+
+    objects : optional list of object folder names to run (default: all in ``objects_dir``).
+    progress : optional callable ``(done, total, record)`` called after each trial.
+    """
+    if trials < 1:
+        raise ConfigError(f"trials must be >= 1, got {trials}")
+    if workers < 1:
+        raise ConfigError(f"workers must be >= 1, got {workers}")
+    if attempts < 1:
+        raise ConfigError(f"attempts must be >= 1, got {attempts}")
+    if mode not in MODES:
+        raise ConfigError(f"mode must be one of {', '.join(MODES)}, got '{mode}'")
+    if planner not in PLANNERS:
+        raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}, got '{planner}'")
+    folders = list_objects(objects_dir)
+    if objects:
+        names = {f.name: f for f in folders}
+        missing = [n for n in objects if n not in names]
+        if missing:
+            raise ConfigError(f"object '{missing[0]}' is not in {objects_dir} (known: {', '.join(names)})")
+        folders = [names[n] for n in objects]
+    config = detector_config(mode, config)
+    masses = read_masses(objects_dir)
+    assets = [load_object(f, params, masses) for f in folders]
+    for i, obj in enumerate(assets):  # fill the stable-pose cache once, before the workers fork
+        random_placement(obj, np.random.default_rng(0))
+    tasks = [(i, t) for i in range(len(assets)) for t in range(trials)]
+
+    def work(task):
+        i, t = task
+        if planner == "normalgrasp":
+            warm_up(config)
+        record = run_trial(assets[i], np.random.SeedSequence([seed, i, t]), mode, planner, attempts, params, sensor, config)
+        record["trial"] = t
+        return record
+
+    def crashed(task, why):
+        i, t = task
+        return {"object": assets[i].name, "trial": t, "mode": mode, "planner": planner, "success": False,
+                "reason": "crash", "score": None, "band": None, "planner_reason": why, "attempts": []}
+
+    t0 = time.perf_counter()
+    records = _run_forked(tasks, work, crashed, workers, progress)
+    seconds = time.perf_counter() - t0
+    results = {
+        "schema": "normalgrasp.sim/1",
+        "meta": {
+            "version": __version__, "detector_fingerprint": detector_fingerprint(), "objects_dir": str(objects_dir), "mode": mode, "planner": planner,
+            "trials": trials, "seed": seed, "attempts": attempts, "workers": workers,
+            "seconds": round(seconds, 2),
+            "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts)} for o in assets},
+            "physics": params.to_dict(), "sensor": _plain(sensor), "detector": config.to_dict(),
+        },
+        "summary": summarise(records),
+        "trials": records,
+    }
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _write(out / "results.json", json.dumps(results, indent=1))
+    _write(out / "report.md", report_markdown(results))
+    bar_chart(results, out / "success_rate.png")
+    return results
+
+
+def detector_fingerprint() -> str:
+    """SHA-1 (12 hex digits) of the detector's source files (the package without ``sim``), so a
+    result can be matched to the code that produced it."""
+    import hashlib
+
+    root = Path(pipeline.__file__).parent
+    h = hashlib.sha1()
+    for path in sorted(root.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _run_forked(tasks, work, crashed, workers: int, progress) -> list:
+    """Run ``work(task)`` for each task in a forked child, ``workers`` at a time, in task order."""
+    ctx = mp.get_context("fork")
+    results, pending, running = {}, list(enumerate(tasks)), {}
+    while pending or running:
+        while pending and len(running) < workers:
+            k, task = pending.pop(0)
+            reader, writer = ctx.Pipe(duplex=False)
+            proc = ctx.Process(target=_child, args=(work, task, writer), daemon=True)
+            proc.start()
+            writer.close()
+            running[reader] = (proc, k, task, time.perf_counter())
+        for reader in wait(list(running), timeout=5.0):
+            proc, k, task, _ = running.pop(reader)
+            try:
+                record = reader.recv()
+            except EOFError:
+                record = None
+            reader.close()
+            proc.join()
+            if record is None or "error" in record:
+                why = record["error"] if record else f"worker died (exit code {proc.exitcode})"
+                record = crashed(task, why)
+            results[k] = record
+            if progress is not None:
+                progress(len(results), len(tasks), record)
+        for reader, (proc, k, task, started) in list(running.items()):
+            if time.perf_counter() - started > TRIAL_TIMEOUT:
+                proc.kill()
+                proc.join()
+                del running[reader]
+                reader.close()
+                record = crashed(task, f"timeout after {TRIAL_TIMEOUT:.0f} s")
+                record["reason"] = "timeout"
+                results[k] = record
+    return [results[k] for k in range(len(tasks))]
+
+
+def _child(work, task, writer) -> None:
+    import mujoco
+
+    mujoco.set_mju_user_warning(lambda message: None)  # no MUJOCO_LOG.TXT; Scene.unstable() reads the flags
+    try:
+        record = work(task)
+    except Exception as exc:  # reported in the parent as this trial's failure
+        record = {"error": f"{type(exc).__name__}: {exc}"}
+    writer.send(record)
+    writer.close()
+    os._exit(0)
+
+
+def summarise(records: list) -> dict:
+    """Per-object and overall successes, success per colour band (per executed grasp), failure counts."""
+    per_object = {}
+    for r in records:
+        s = per_object.setdefault(r["object"], {"successes": 0, "trials": 0})
+        s["trials"] += 1
+        s["successes"] += int(r["success"])
+    bands = {}
+    for r in records:
+        for a in r.get("attempts", []):
+            b = bands.setdefault(a["band"], {"successes": 0, "grasps": 0})
+            b["grasps"] += 1
+            b["successes"] += int(a["success"])
+    failures = Counter(r["reason"] for r in records if not r["success"])
+    planner_reasons = Counter(r["planner_reason"] for r in records if r["reason"] == "no grasp")
+    times = [r["planning_seconds"] for r in records if r.get("planning_seconds") is not None]
+    n = len(records)
+    ok = sum(int(r["success"]) for r in records)
+    return {
+        "successes": ok, "trials": n, "rate": ok / n if n else 0.0,
+        "per_object": per_object,
+        "per_band": {b: bands[b] for b in BANDS if b in bands},
+        "failures": dict(failures.most_common()),
+        "no_grasp_reasons": dict(planner_reasons.most_common()),
+        "planning_seconds_mean": float(np.mean(times)) if times else None,
+        "planning_seconds_max": float(np.max(times)) if times else None,
+    }
+
+
+def report_markdown(results: dict) -> str:
+    """The report: a Table 4.2-shaped table, bands, failure reasons, all parameters."""
+    m, s = results["meta"], results["summary"]
+    lines = [f"# Simulated grasp benchmark: {m['planner']}, {m['mode']} clouds", "",
+             f"normalgrasp {m['version']}; {s['trials']} trials ({m['trials']} per object), seed {m['seed']}, "
+             f"{m['attempts']} attempt(s) per trial, {m['workers']} workers, {m['seconds']:.0f} s wall time.",
+             "Success: the object lifted at least "
+             f"{100 * m['physics']['success_height']:.1f} cm (hand lift {100 * m['physics']['lift_height']:.0f} cm) "
+             f"and still between the pads after a {m['physics']['hold_time']:.0f} s hold (thesis section 4.2).", "",
+             "| Object | Grasps | Success Rate | failures |", "|---|---|---|---|"]
+    by_object = {}
+    for r in results["trials"]:
+        if not r["success"]:
+            by_object.setdefault(r["object"], Counter())[r["reason"]] += 1
+    for name, o in s["per_object"].items():
+        why = ", ".join(f"{k} {v}" for k, v in by_object.get(name, Counter()).most_common())
+        lines.append(f"| {name} | {o['successes']}/{o['trials']} | {100 * o['successes'] / o['trials']:.0f}% | {why} |")
+    lines.append(f"| **Success Rate** | **({s['successes']}/{s['trials']})** | **{100 * s['rate']:.0f}%** | |")
+    lines += ["", "## Success per colour band (per executed grasp)", "", "| band | score | successes/grasps | rate |", "|---|---|---|---|"]
+    ranges = {"green": "> 0.75", "light green": "0.60-0.75", "yellow": "0.45-0.60", "orange": "0.35-0.45", "red": "< 0.35", "random": "-"}
+    for b, v in s["per_band"].items():
+        lines.append(f"| {b} | {ranges.get(b, '')} | {v['successes']}/{v['grasps']} | {100 * v['successes'] / v['grasps']:.0f}% |")
+    lines += ["", "## Failure reasons", "", "| reason | trials |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in s["failures"].items()]
+    if s["no_grasp_reasons"]:
+        lines += ["", "Why the planner returned no grasp:", ""]
+        lines += [f"- {v} x {k}" for k, v in s["no_grasp_reasons"].items()]
+    if s["planning_seconds_mean"] is not None:
+        lines += ["", f"Planning time per cloud: mean {s['planning_seconds_mean']:.2f} s, max {s['planning_seconds_max']:.2f} s."]
+    lines += ["", "## Physical parameters", "", "| parameter | value |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in m["physics"].items()]
+    lines += ["", "## Sensor", "", "| parameter | value |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in m["sensor"].items()]
+    lines += ["", "## Objects", "", "| object | mass kg | mass source | convex parts |", "|---|---|---|---|"]
+    lines += [f"| {k} | {v['mass_kg']:.4g} | {v['mass_source']} | {v['convex_parts']} |" for k, v in m["objects"].items()]
+    lines += ["", f"Gripper: {json.dumps(m['detector']['gripper'])}", ""]
+    return "\n".join(lines)
+
+
+def bar_chart(results: dict, path: Path) -> None:
+    """Success rate per object as a PNG bar chart (matplotlib, Agg backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s, m = results["summary"], results["meta"]
+    names = list(s["per_object"])
+    rates = [100 * v["successes"] / v["trials"] for v in s["per_object"].values()]
+    fig, ax = plt.subplots(figsize=(max(4, 0.5 * len(names) + 2), 4))
+    ax.bar(range(len(names)), rates, color="tab:green")
+    ax.axhline(100 * s["rate"], color="k", ls="--", lw=1, label=f"overall {100 * s['rate']:.0f}%")
+    ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=8)
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("success rate, %")
+    ax.set_title(f"{m['planner']}, {m['mode']}, {m['trials']} trials per object")
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _plain(obj) -> dict:
+    import dataclasses
+
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
+
+
+__all__ = ["run_benchmark", "summarise", "report_markdown", "REASONS"]

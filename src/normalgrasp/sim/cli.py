@@ -1,0 +1,57 @@
+"""``normalgrasp sim``: run the simulated grasp benchmark.
+
+    normalgrasp sim --objects DIR --trials 10 --mode partial|complete --seed N -o results/
+                    [--planner random] [--attempts k] [--workers 2] [--only NAME,...]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..errors import InputError, require
+
+DEFAULT_OBJECTS = Path("..") / "shared" / "data" / "ycb"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--objects", default=str(DEFAULT_OBJECTS),
+                        help=f"folder of object folders with nontextured.ply and textured_vhacd.obj (default {DEFAULT_OBJECTS})")
+    parser.add_argument("--trials", type=int, default=10, help="random placements per object (default 10)")
+    parser.add_argument("--mode", choices=("partial", "complete"), default="partial",
+                        help="partial: one depth view; complete: the whole object surface (default partial)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of placements, cameras and noise (default 0)")
+    parser.add_argument("-o", "--output", default="results", help="output folder (default results/)")
+    parser.add_argument("--planner", choices=("normalgrasp", "random"), default="normalgrasp",
+                        help="normalgrasp (the detector) or random (baseline)")
+    parser.add_argument("--attempts", type=int, default=1, help="execute the top k grasps in turn (default 1)")
+    parser.add_argument("--workers", type=int, default=2, help="parallel trial processes (default 2)")
+    parser.add_argument("--only", default=None, help="comma-separated object folder names to run (default all)")
+    parser.add_argument("--gripper", default=None, help="gripper preset or TOML file (default thesis)")
+
+
+def run(args) -> int:
+    require("mujoco", "sim")
+    require("trimesh", "sim")
+    from ..config import load_config
+    from .benchmark import run_benchmark
+
+    objects = Path(args.objects)
+    if not objects.is_dir():
+        raise InputError(f"objects directory '{objects}' not found (resolved {objects.resolve()}); pass --objects DIR")
+    config = load_config(gripper=args.gripper)
+    quiet = args.quiet
+
+    def progress(done, total, record):
+        if not quiet:
+            state = "ok" if record["success"] else record["reason"]
+            print(f"[{done:>4}/{total}] {record['object']} trial {record['trial']}: {state}", file=sys.stderr, flush=True)
+
+    only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
+    results = run_benchmark(objects, args.trials, args.mode, args.seed, args.output, args.planner, args.workers,
+                            args.attempts, only, config=config, progress=progress)
+    if not quiet:
+        s = results["summary"]
+        print(f"{s['successes']}/{s['trials']} successful ({100 * s['rate']:.0f}%) in {results['meta']['seconds']:.0f} s "
+              f"-> {Path(args.output) / 'report.md'}")
+    return 0

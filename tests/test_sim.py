@@ -1,0 +1,165 @@
+"""Physics benchmark: known-answer grasps on boxes, and a small benchmark end to end."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco", reason="the sim extra (mujoco) is not installed")
+trimesh = pytest.importorskip("trimesh", reason="the sim extra (trimesh) is not installed")
+
+from normalgrasp.errors import ConfigError, InputError  # noqa: E402
+from normalgrasp.frames import grasps2world_from_axes  # noqa: E402
+from normalgrasp.gripper import GripperGeometry  # noqa: E402
+from normalgrasp.sim.params import SimParams  # noqa: E402
+from normalgrasp.sim.scene import Scene, box_object, read_vhacd_parts  # noqa: E402
+from normalgrasp.sim.trial import REASONS, execute  # noqa: E402
+
+SHARED = Path(__file__).parents[1].parent / "shared"
+YCB = SHARED / "data" / "ycb"
+BOX = (0.05, 0.05, 0.10)  # m; narrower than the thesis gripper's 0.10 m opening
+SIDE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # closing across x, approach horizontal along +y
+
+
+def scene_with_box(extents=BOX, mass=0.3, params=SimParams()):
+    scene = Scene(box_object(extents, mass), GripperGeometry(), params)
+    rest = np.eye(4)
+    rest[2, 3] = 0.0005
+    scene.drop(rest)
+    return scene
+
+
+def grasp(centre, closing, approach):
+    return grasps2world_from_axes(np.array([centre]), np.array([closing]), np.array([approach]))[0]
+
+
+def test_box_grasped_across_faces_from_above_succeeds():
+    scene = scene_with_box()
+    out = execute(scene, grasp((0, 0, 0.08), (1, 0, 0), (0, 0, -1)), opening=0.07)
+    assert out.success, out
+    assert out.lift >= 0.045
+    assert out.opening == pytest.approx(BOX[0], abs=0.005)  # the pads stop on the faces
+
+
+def test_box_grasped_from_the_side_succeeds():
+    scene = scene_with_box()
+    out = execute(scene, grasp((0, 0, 0.04), *SIDE), opening=0.07)
+    assert out.success, out
+
+
+def test_grasp_beside_the_object_is_an_empty_close():
+    scene = scene_with_box()
+    out = execute(scene, grasp((0.15, 0, 0.04), *SIDE), opening=0.07)
+    assert not out.success
+    assert out.reason == "empty close"
+
+
+def test_heavy_box_slips_with_low_friction():
+    # 2 kg needs 19.6 N; two pads at 70 N with friction 0.05 hold at most 7 N.
+    scene = scene_with_box(mass=2.0, params=SimParams(pad_friction=0.05))
+    out = execute(scene, grasp((0, 0, 0.04), *SIDE), opening=0.07)
+    assert not out.success
+    assert out.reason == "slip"
+    assert out.lift < 0.01
+
+
+def test_same_heavy_box_holds_with_default_friction():
+    scene = scene_with_box(mass=2.0)
+    out = execute(scene, grasp((0, 0, 0.04), *SIDE), opening=0.07)
+    assert out.success, out
+
+
+def test_approach_through_the_table_collides():
+    scene = scene_with_box(extents=(0.05, 0.05, 0.03))
+    out = execute(scene, grasp((0, 0, 0.003), (1, 0, 0), (0, 0, -1)), opening=0.07)  # fingertips 6 mm below the table
+    assert out.reason == "collision on approach"
+    assert "table" in out.detail
+
+
+def test_opening_narrower_than_the_box_collides_on_approach():
+    scene = scene_with_box()
+    out = execute(scene, grasp((0, 0, 0.08), (1, 0, 0), (0, 0, -1)), opening=0.04)
+    assert out.reason == "collision on approach"
+    assert "object" in out.detail
+
+
+def test_params_are_checked():
+    with pytest.raises(ConfigError, match="timestep"):
+        SimParams(timestep=0.0)
+    with pytest.raises(ConfigError, match="pad_friction"):
+        SimParams(pad_friction=-1.0)
+
+
+def test_vhacd_parts_are_split_on_o_lines(tmp_path):
+    path = tmp_path / "parts.obj"
+    cube = trimesh.creation.box(extents=(1, 1, 1))
+    text = []
+    for k in range(2):
+        text.append(f"o convex_{k}")
+        text += [f"v {x + 2 * k} {y} {z}" for x, y, z in cube.vertices]
+    path.write_text("\n".join(text) + "\n")
+    parts = read_vhacd_parts(path)
+    assert [len(p) for p in parts] == [8, 8]
+    np.testing.assert_allclose(parts[1].mean(axis=0), [2, 0, 0])
+
+
+def write_box_objects(root: Path) -> Path:
+    """Two box objects in the YCB folder layout (render PLY, one-part V-HACD OBJ, MANIFEST)."""
+    rows = ["name,mass_kg_approx"]
+    for name, extents in (("box_a", (0.05, 0.06, 0.08)), ("box_b", (0.04, 0.07, 0.05))):
+        folder = root / name
+        folder.mkdir(parents=True)
+        box = trimesh.creation.box(extents=extents)
+        box.apply_translation([0, 0, 0.5 * extents[2]])
+        box.export(folder / "nontextured.ply")
+        (folder / "textured_vhacd.obj").write_text(
+            "o convex_0\n" + "".join(f"v {x} {y} {z}\n" for x, y, z in box.vertices)
+            + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in box.faces))
+        rows.append(f"{name},0.2")
+    (root / "MANIFEST.csv").write_text("\n".join(rows) + "\n")
+    return root
+
+
+@pytest.mark.parametrize("planner", ["normalgrasp", "random"])
+def test_small_benchmark_writes_report_and_results(tmp_path, planner):
+    from normalgrasp.sim.benchmark import run_benchmark
+
+    objects = write_box_objects(tmp_path / "objects")
+    out = tmp_path / "out"
+    results = run_benchmark(objects, trials=2, mode="partial", seed=0, out_dir=out, planner=planner, workers=2)
+    assert (out / "report.md").is_file() and (out / "success_rate.png").is_file()
+    saved = json.loads((out / "results.json").read_text())
+    assert saved["summary"]["trials"] == 4
+    assert {r["object"] for r in saved["trials"]} == {"box_a", "box_b"}
+    assert all(r["success"] or r["reason"] in REASONS for r in saved["trials"])
+    report = (out / "report.md").read_text()
+    assert "| **Success Rate** |" in report and "pad_friction" in report
+    assert results["meta"]["objects"]["box_a"]["mass_kg"] == pytest.approx(0.2)
+
+
+def test_benchmark_is_deterministic_in_its_placements(tmp_path):
+    from normalgrasp.sim.benchmark import run_benchmark
+
+    objects = write_box_objects(tmp_path / "objects")
+    a = run_benchmark(objects, 1, "partial", 3, tmp_path / "a", planner="random", workers=1, objects=["box_a"])
+    b = run_benchmark(objects, 1, "partial", 3, tmp_path / "b", planner="random", workers=2, objects=["box_a"])
+    assert a["trials"][0]["object2world"] == b["trials"][0]["object2world"]
+    assert a["trials"][0]["success"] == b["trials"][0]["success"]
+
+
+def test_missing_objects_dir_is_a_clear_error(tmp_path):
+    from normalgrasp.sim.benchmark import run_benchmark
+
+    with pytest.raises(InputError, match="not found"):
+        run_benchmark(tmp_path / "nope", 1, "partial", 0, tmp_path / "out")
+
+
+@pytest.mark.skipif(not YCB.is_dir(), reason=f"YCB data not found at {YCB}")
+def test_two_ycb_objects_two_trials_end_to_end(tmp_path):
+    from normalgrasp.sim.benchmark import run_benchmark
+
+    results = run_benchmark(YCB, 2, "complete", 0, tmp_path, workers=2, objects=["004_sugar_box", "025_mug"])
+    assert results["summary"]["trials"] == 4
+    assert "| 025_mug |" in (tmp_path / "report.md").read_text()
+    assert results["meta"]["objects"]["004_sugar_box"]["mass_source"] == "MANIFEST mass_kg_approx"
