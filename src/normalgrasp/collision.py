@@ -40,7 +40,7 @@ class CollisionParams:
 
     max_points: int = 3
     approach_distance: float = 0.10
-    plane_clearance: float = 0.005
+    plane_clearance: float = 0.003
     contact_tolerance: float = 0.002
     exhaustive: bool = False
     approach_axis: "tuple | None" = None

@@ -25,11 +25,14 @@ METHODS = ("none", "symmetry")
 class CompletionParams:
     """method : 'symmetry' (add each object turned half a turn about its vertical axis) or 'none'.
     free_space_margin : an added point this much (m) in front of what the camera saw is dropped.
-    angular_bin : angular size (rad) of the viewing-direction bins used for that test."""
+    angular_bin : angular size (rad) of the viewing-direction bins used for that test.
+    voxel : the added points are thinned to one per voxel of this size (m): they are a guess,
+    and dense guesses only cost time."""
 
     method: str = "symmetry"
     free_space_margin: float = 0.01
     angular_bin: float = 0.005
+    voxel: float = 0.003
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -87,7 +90,17 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
         out_p.append(best_q[best_keep])
         out_n.append(m[best_keep])
         out_id.append(np.full(int(best_keep.sum()), obj))
-    return np.concatenate(out_p), np.concatenate(out_n), np.concatenate(out_id)
+    q, m, ids = np.concatenate(out_p), np.concatenate(out_n), np.concatenate(out_id)
+    if params.voxel > 0 and len(q):
+        # voxels in the frame of the table and the line of sight, so that moving the scene moves them too
+        local = (q - free_space.camera) @ np.stack([e1, e2, up], axis=1)
+        ijk = np.floor(local / params.voxel).astype(np.int64)
+        ijk -= ijk.min(axis=0)
+        dims = ijk.max(axis=0) + 1
+        _, first = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True)
+        first = np.sort(first)
+        q, m, ids = q[first], m[first], ids[first]
+    return q, m, ids
 
 
 SHIFT_STEP = 0.002  # m, steps of the search for the far side

@@ -62,27 +62,43 @@ class ContactParams:
 
 @dataclass(frozen=True)
 class Candidates:
-    """Grasp candidates that closed on two contacts, in the world frame.
+    """Grasp candidates that closed on two contacts.
 
-    grasps2world : (n, 4, 4); widths : (n,) contact width, m; openings : (n,) pre-grasp opening, m;
-    scores : (n,); completed : (n,) bool, a pad touches points added by completion;
-    sample, rotation, width_index : (n,) int, where each came from.
+    widths : (n,) contact width, m; openings : (n,) pre-grasp opening, m; scores : (n,);
+    completed : (n,) bool, a pad touches points added by completion; shift : (n,) how far (m) the
+    grasp centre lies from the sample along the closing axis; sample, rotation, width_index : (n,)
+    int, where each came from. Poses are built on demand (:meth:`poses`): most candidates are
+    never looked at once the best are found.
     """
 
-    grasps2world: np.ndarray
     widths: np.ndarray
     openings: np.ndarray
     scores: np.ndarray
     completed: np.ndarray
+    shift: np.ndarray
     sample: np.ndarray
     rotation: np.ndarray
     width_index: np.ndarray
+    frames: tuple = ()  # (samples_world, x, u, v, rotations), shared by every candidate
 
     def __len__(self) -> int:
         return len(self.scores)
 
     def take(self, index) -> "Candidates":
-        return Candidates(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
+        fields = [f for f in self.__dataclass_fields__ if f != "frames"]
+        return Candidates(*(getattr(self, f)[index] for f in fields), frames=self.frames)
+
+    def poses(self, index=None) -> np.ndarray:
+        """gripper2world ``(m, 4, 4)`` of the candidates ``index`` (default all)."""
+        samples_world, x, u, v, rotations = self.frames
+        index = np.arange(len(self)) if index is None else np.asarray(index)
+        i, j = self.sample[index], self.rotation[index]
+        _, approach = rotation_basis(u[i], v[i], rotations, j)
+        return grasps2world_from_axes(samples_world[i] + self.shift[index][:, None] * x[i], x[i], approach)
+
+    @property
+    def grasps2world(self) -> np.ndarray:
+        return self.poses()
 
 
 def max_contact_width(gripper, params: ContactParams) -> float:
@@ -118,14 +134,11 @@ def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v
     i, j, k = np.nonzero(status == 0)
     lo, hi = s_min[i, j, k], s_max[i, j, k]
     widths = hi - lo
-    closing = x[i]
-    y, approach = rotation_basis(u[i], v[i], rotations, j)
-    centres = samples_world[i] + (0.5 * (lo + hi))[:, None] * closing
-    poses = grasps2world_from_axes(centres, closing, approach)
     guessed = np.zeros(len(i), bool) if n_virtual is None else n_virtual[i, j, k] > 0
     clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
     openings = np.minimum(widths + 2 * clearance, gripper.max_opening)
-    return Candidates(poses, widths, openings, score[i, j, k], guessed, i, j, k)
+    return Candidates(widths, openings, score[i, j, k], guessed, 0.5 * (lo + hi), i, j, k,
+                      frames=(samples_world, x, u, v, rotations))
 
 
 def close_one(points_world, sample_world, closing, y_axis, approach, width, gripper, params: ContactParams):

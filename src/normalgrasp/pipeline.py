@@ -12,7 +12,7 @@ from . import __version__
 from .collision import above_plane, count_points_in_hand, hand_boxes, occluded_fraction, within_cone
 from .completion import FreeSpace, complete
 from .config import DetectorConfig
-from .contacts import STATUS, Candidates, candidates_from_contacts, close_fingers, close_one
+from .contacts import STATUS, candidates_from_contacts, close_fingers, close_one
 from .errors import InputError
 from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .io import Cloud, load_cloud, make_cloud
@@ -26,6 +26,8 @@ SCHEMA = "normalgrasp.grasps/1"
 MIN_POINTS = 10
 MAX_EXTENT_M, MIN_EXTENT_M = 5.0, 0.005
 REJECTED_KEPT = 500
+VERDICTS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
+            "hand hits points")
 
 
 @dataclass
@@ -273,62 +275,71 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
         return empty(f"contacts: no candidate closed on two contacts (most common: {top})", plane)
 
     p = config.collision
-    centres, halves = hand_boxes(g, cands.widths, cands.openings, p)
-    plane_ok = above_plane(cands.grasps2world, centres, halves, scene.plane, p.plane_clearance)
-    cone_ok = within_cone(cands.grasps2world, p)
     check_view = free_space is not None and p.max_occluded < 1
+    verdict = np.full(len(cands), -1, dtype=np.int8)  # index into VERDICTS once evaluated
 
-    def is_free(idx):
-        ok = plane_ok[idx] & cone_ok[idx]
+    def evaluate(idx):
+        """Collision verdicts and poses of the candidates ``idx`` (thesis step 7)."""
+        poses = cands.poses(idx)
+        centres, halves = hand_boxes(g, cands.widths[idx], cands.openings[idx], p)
+        why = np.zeros(len(idx), dtype=np.int8)
+        why[~above_plane(poses, centres, halves, scene.plane, p.plane_clearance)] = 1
+        why[(why == 0) & ~within_cone(poses, p)] = 2
         if check_view:
-            seen = ok & ~cands.completed[idx]
-            hidden = occluded_fraction(cands.grasps2world[idx[seen]], cands.widths[idx[seen]], g, free_space,
-                                       p.contact_tolerance)
-            ok[np.flatnonzero(seen)] = hidden <= p.max_occluded
-        if reachable is not None and ok.any():
-            mask = np.asarray(reachable(cands.grasps2world[idx[ok]]), dtype=bool)
-            if mask.shape != (int(ok.sum()),):
-                raise InputError(f"reachable() must return a bool mask of shape ({int(ok.sum())},), got {mask.shape}")
-            ok[np.flatnonzero(ok)] = mask
-        sub = idx[ok]
-        counts = count_points_in_hand(points_world, grid, cands.grasps2world[sub], centres[sub], halves[sub], p.max_points)
-        ok[np.flatnonzero(ok)] = counts <= p.max_points
-        return ok
+            seen = np.flatnonzero((why == 0) & ~cands.completed[idx])
+            hidden = occluded_fraction(poses[seen], cands.widths[idx[seen]], g, free_space, p.contact_tolerance)
+            why[seen[hidden > p.max_occluded]] = 3
+        if reachable is not None and (why == 0).any():
+            ok = np.flatnonzero(why == 0)
+            mask = np.asarray(reachable(poses[ok]), dtype=bool)
+            if mask.shape != (len(ok),):
+                raise InputError(f"reachable() must return a bool mask of shape ({len(ok)},), got {mask.shape}")
+            why[ok[~mask]] = 4
+        ok = np.flatnonzero(why == 0)
+        counts = count_points_in_hand(points_world, grid, poses[ok], centres[ok], halves[ok], p.max_points)
+        why[ok[counts > p.max_points]] = 5
+        verdict[idx] = why
+        return why == 0, poses
 
+    if p.exhaustive:
+        free_all, poses_all = evaluate(np.arange(len(cands)))
+        evaluate_fn = lambda idx: (free_all[idx], poses_all[idx])  # noqa: E731
+    else:
+        evaluate_fn = evaluate
     if config.ranking.per_object:
         groups = scene.object_ids[chosen[cands.sample]]
-        choose = lambda test: select_per_object(cands.grasps2world, cands.scores, test, config.ranking, groups)  # noqa: E731
+        kept, kept_poses, checked = select_per_object(cands.scores, evaluate_fn, config.ranking, groups)
     else:
-        choose = lambda test: select(cands.grasps2world, cands.scores, test, config.ranking)  # noqa: E731
+        kept, kept_poses, checked = select(cands.scores, evaluate_fn, config.ranking)
     if p.exhaustive:
-        free_all = is_free(np.arange(len(cands)))
-        kept, _, _ = choose(lambda idx: free_all[idx])
-        checked, free = np.arange(len(cands)), free_all
-    else:
-        kept, checked, free = choose(is_free)
-    n_plane = int((~plane_ok[checked]).sum())
-    n_cone = int((plane_ok[checked] & ~cone_ok[checked]).sum())
-    rep.stage("collision", len(checked), int(free.sum()), below_table=n_plane, outside_approach_cone=n_cone,
-              hand_hits_points_or_unreachable=int(len(checked) - free.sum() - n_plane - n_cone),
-              unchecked=int(len(cands) - len(checked)))
-    rep.stage("ranking", int(free.sum()), len(kept))
+        checked = np.arange(len(cands))
+    tally = np.bincount(verdict[checked], minlength=len(VERDICTS))
+    n_free = int(tally[0])
+    rep.stage("collision", len(checked), n_free, unchecked=int(len(cands) - len(checked)),
+              **{VERDICTS[v].replace(" ", "_"): int(tally[v]) for v in range(1, len(VERDICTS))})
+    rep.stage("ranking", n_free, len(kept))
 
-    result_rejected = _rejected(cands, checked[~free][:REJECTED_KEPT], plane_ok, cone_ok)
+    rejected_idx = checked[verdict[checked] > 0][:REJECTED_KEPT]
+    result_rejected = {
+        "grasps2world": cands.poses(rejected_idx), "widths": cands.widths[rejected_idx],
+        "openings": cands.openings[rejected_idx], "scores": cands.scores[rejected_idx],
+        "reasons": [VERDICTS[v] for v in verdict[rejected_idx]],
+    }
     if not len(kept):
         reason = ("collision: every candidate that closed on two contacts hits the table or the cloud"
-                  if free.sum() == 0 else f"ranking: no grasp scores at least {config.ranking.min_score}")
+                  if n_free == 0 else f"ranking: no grasp scores at least {config.ranking.min_score}")
         res = empty(reason, plane)
         res.rejected = result_rejected
         return res
     best = cands.take(kept)
     contacts_world = np.zeros((len(kept), 2, 3))
     for r in range(len(kept)):
-        T = best.grasps2world[r]
+        T = kept_poses[r]
         sample = samples_world[best.sample[r]]
         _, _, _, left, right = close_one(points_world, sample, T[:3, 0], T[:3, 1], T[:3, 2],
                                          widths[best.width_index[r]], g, config.contacts)
         contacts_world[r] = [points_world[left].mean(axis=0), points_world[right].mean(axis=0)]
-    return GraspResult(best.grasps2world, best.widths, best.openings, best.scores, contacts_world,
+    return GraspResult(kept_poses, best.widths, best.openings, best.scores, contacts_world,
                        np.maximum(scene.object_ids[chosen[best.sample]], 0), None, rep.stages, config,
                        cloud.source, plane, cloud.camera_position_world, result_rejected)
 
@@ -336,15 +347,3 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v)
     return v / n if n > 0 else np.array([0.0, 0.0, 1.0])
-
-
-def _rejected(cands: Candidates, idx: np.ndarray, plane_ok: np.ndarray, cone_ok: np.ndarray) -> dict:
-    """The best rejected candidates with their reason, for viewers."""
-    return {
-        "grasps2world": cands.grasps2world[idx],
-        "widths": cands.widths[idx],
-        "openings": cands.openings[idx],
-        "scores": cands.scores[idx],
-        "reasons": ["below table plane" if not plane_ok[i] else "outside approach cone" if not cone_ok[i]
-                    else "hand hits points" for i in idx],
-    }

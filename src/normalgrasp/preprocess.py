@@ -17,13 +17,19 @@ import numpy as np
 from .errors import InputError
 
 
+MIN_OBJECT_HEIGHT = 0.004  # m: below this even a clean sensor's table noise passes for an object
+
+
 @dataclass(frozen=True)
 class PreprocessParams:
     """Parameters of :func:`preprocess`. Lengths in metres, in the world frame.
 
     roi_min, roi_max : box corners of the region of interest R, or None for no crop.
     table : find and remove a supporting plane (False for object-only, e.g. fused, clouds).
-    plane_distance : RANSAC inlier distance; points higher than this above the plane are objects.
+    plane_distance : RANSAC inlier distance.
+    object_height : points higher than this above the plane are objects; None derives it from
+    the table's own noise (4 robust standard deviations of the inliers' heights, at least 4 mm,
+    at most ``plane_distance``), so that low objects keep their lower part on a clean sensor.
     plane_iterations : RANSAC iterations.
     plane_min_fraction : the plane must hold at least this fraction of the points.
     outlier_neighbors, outlier_std_ratio : statistical outlier removal (0 neighbours disables it).
@@ -38,6 +44,7 @@ class PreprocessParams:
     roi_max: "tuple | None" = None
     table: bool = True
     plane_distance: float = 0.01
+    object_height: "float | None" = None
     plane_iterations: int = 1000
     plane_min_fraction: float = 0.05
     outlier_neighbors: int = 20
@@ -144,11 +151,17 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
             normal, offset = -normal, -offset
         plane = Plane(normal, float(offset))
         height = plane.height(points)
-        on_table = np.abs(height) <= params.plane_distance
+        level = params.object_height
+        if level is None:
+            inlier_height = height[np.abs(height) <= params.plane_distance]
+            sigma = 1.4826 * np.median(np.abs(inlier_height - np.median(inlier_height)))
+            level = float(np.clip(4.0 * sigma, MIN_OBJECT_HEIGHT, params.plane_distance))
+        counts["object_height"] = round(level, 6)
+        on_table = np.abs(height) <= level
         table_points = points[on_table]
-        above = height > params.plane_distance
+        above = height > level
         counts["table_points"] = int(on_table.sum())
-        counts["below_table"] = int((height < -params.plane_distance).sum())
+        counts["below_table"] = int((height < -level).sum())
         index, points = index[above], points[above]
         counts["above_table"] = len(index)
 

@@ -66,45 +66,46 @@ def duplicates_of(grasps2world: np.ndarray, kept2world: np.ndarray, params: Rank
     return np.any((d < params.dedupe_distance) & (angle < params.dedupe_angle), axis=1)
 
 
-def select_per_object(grasps2world, scores, is_free, params: RankingParams, groups: np.ndarray):
+def select_per_object(scores, evaluate, params: RankingParams, groups: np.ndarray):
     """:func:`select` within each group (object) of candidates; kept grasps in descending score."""
-    kept, checked, free = [], [], []
+    kept, poses, checked = [], [], []
     for g in np.unique(groups):
         members = np.flatnonzero(groups == g)
-        k, c, f = select(grasps2world[members], scores[members], lambda idx: is_free(members[idx]), params)
+        k, p, c = select(scores[members], lambda idx: evaluate(members[idx]), params)
         kept.append(members[k])
+        poses.append(p)
         checked.append(members[c])
-        free.append(f)
-    kept = np.concatenate(kept)
-    return kept[score_order(scores[kept])], np.concatenate(checked), np.concatenate(free)
+    kept, poses = np.concatenate(kept), np.concatenate(poses)
+    order = score_order(scores[kept])
+    return kept[order], poses[order], np.concatenate(checked)
 
 
-def select(grasps2world: np.ndarray, scores: np.ndarray, is_free, params: RankingParams):
-    """Walk the candidates best first, keeping those that ``is_free(indices) -> bool mask`` accepts
-    and that duplicate no kept grasp, until ``top_k`` are kept.
+def select(scores: np.ndarray, evaluate, params: RankingParams):
+    """Walk the candidates best first, keeping those that ``evaluate(indices) -> (free mask, poses
+    (m, 4, 4))`` accepts and that duplicate no kept grasp, until ``top_k`` are kept.
 
-    Returns ``(kept, checked, free)``: the kept indices in rank order, and the indices that were
-    collision-checked with their verdicts (lazy checking stops once ``top_k`` are kept).
+    Returns ``(kept, kept_poses, checked)``: the kept indices in rank order, their poses, and the
+    indices that were evaluated (lazy checking stops once ``top_k`` are kept).
     """
     order = score_order(scores)
     order = order[scores[order] >= params.min_score]
     kept: list[int] = []
-    checked, verdicts = [], []
+    kept_poses = np.zeros((0, 4, 4))
+    checked = []
     pos, batch = 0, 256
     while len(kept) < params.top_k and pos < len(order):
         idx = order[pos:pos + batch]
         pos += len(idx)
         batch = min(batch * 2, 1 << 16)
-        free = is_free(idx)
+        free, poses = evaluate(idx)
         checked.append(idx)
-        verdicts.append(free)
-        cand = idx[free]
-        cand = cand[~duplicates_of(grasps2world[cand], grasps2world[kept], params)]
-        for c in cand:
-            if not duplicates_of(grasps2world[[c]], grasps2world[kept], params)[0]:
+        cand, cand_poses = idx[free], poses[free]
+        new = ~duplicates_of(cand_poses, kept_poses, params)
+        for c, pose in zip(cand[new], cand_poses[new]):
+            if not duplicates_of(pose[None], kept_poses, params)[0]:
                 kept.append(int(c))
+                kept_poses = np.concatenate([kept_poses, pose[None]])
                 if len(kept) == params.top_k:
                     break
     checked_idx = np.concatenate(checked) if checked else np.zeros(0, np.int64)
-    free_mask = np.concatenate(verdicts) if verdicts else np.zeros(0, bool)
-    return np.array(kept, dtype=np.int64), checked_idx, free_mask
+    return np.array(kept, dtype=np.int64), kept_poses, checked_idx
