@@ -28,9 +28,10 @@ class Frame:
 MAX_RESOLUTION = 512
 
 
-def fuse(frames, voxel: float = 0.002, truncation: float = 0.008, max_depth: float = 3.0):
+def fuse(frames, voxel: float = 0.002, truncation: float = 0.008, max_depth: float = 3.0, bounds=None):
     """Integrate ``frames`` (a sequence of :class:`Frame`) into a TSDF with ``voxel`` metre voxels
-    (grown if the frames' bounding box would need more than 512 per side).
+    (grown if the frames' bounding box would need more than 512 per side). ``bounds`` =
+    ``(lo (3,), hi (3,))`` world-frame box to fuse (default: all that the frames saw).
 
     Returns ``points_world (n, 3), normals_world (n, 3)``: the fused surface, normals pointing out
     of the surface (towards where the cameras saw it from).
@@ -49,8 +50,10 @@ def fuse(frames, voxel: float = 0.002, truncation: float = 0.008, max_depth: flo
         d = np.where(np.isfinite(d) & (d > 0) & (d < max_depth), d, 0.0)
         seen.append(transform_points(check_transform(f.camera2world, f"frame {n} camera2world"), points_from_depth(d, f.intrinsics)))
     seen = np.concatenate(seen)
+    if bounds is not None:
+        seen = seen[np.all((seen >= bounds[0]) & (seen <= bounds[1]), axis=1)]
     if len(seen) == 0:
-        raise InputError("the depth frames hold no valid depth (0 or NaN everywhere, or beyond max_depth)")
+        raise InputError("the depth frames hold no valid depth (0 or NaN everywhere, beyond max_depth or out of bounds)")
     lo, hi = seen.min(axis=0) - 2 * truncation, seen.max(axis=0) + 2 * truncation
     length = float(np.max(hi - lo))
     resolution = int(min(MAX_RESOLUTION, np.ceil(length / voxel)))
@@ -72,6 +75,8 @@ def fuse(frames, voxel: float = 0.002, truncation: float = 0.008, max_depth: flo
         extrinsic = invert_transform(f.camera2world)  # world2camera
         volume.integrate(rgbd, intr, extrinsic)
     mesh = volume.extract_triangle_mesh()
+    if bounds is not None:
+        mesh = mesh.crop(o3d.geometry.AxisAlignedBoundingBox(np.asarray(bounds[0], float), np.asarray(bounds[1], float)))
     if len(mesh.vertices) == 0:
         raise InputError("the fused volume is empty: check the depth units (metres) and the camera poses")
     mesh.compute_vertex_normals()

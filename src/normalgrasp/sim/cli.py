@@ -18,8 +18,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--objects", default=str(DEFAULT_OBJECTS),
                         help=f"folder of object folders with nontextured.ply and textured_vhacd.obj (default {DEFAULT_OBJECTS})")
     parser.add_argument("--trials", type=int, default=10, help="random placements per object (default 10)")
-    parser.add_argument("--mode", choices=("partial", "complete"), default="partial",
-                        help="partial: one depth view; complete: the whole object surface (default partial)")
+    parser.add_argument("--mode", choices=("partial", "complete", "multiview"), default="partial",
+                        help="partial: one depth view; complete: the whole object surface; multiview: three views "
+                             "fused by a TSDF (default partial)")
     parser.add_argument("--seed", type=int, default=0, help="seed of placements, cameras and noise (default 0)")
     parser.add_argument("-o", "--output", default="results", help="output folder (default results/)")
     parser.add_argument("--planner", choices=("normalgrasp", "random"), default="normalgrasp",
@@ -28,6 +29,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--workers", type=int, default=2, help="parallel trial processes (default 2)")
     parser.add_argument("--only", default=None, help="comma-separated object folder names to run (default all)")
     parser.add_argument("--gripper", default=None, help="gripper preset or TOML file (default thesis)")
+    parser.add_argument("--config", default=None, help="detector configuration TOML (as for 'normalgrasp detect')")
 
 
 def run(args) -> int:
@@ -39,7 +41,7 @@ def run(args) -> int:
     objects = Path(args.objects)
     if not objects.is_dir():
         raise InputError(f"objects directory '{objects}' not found (resolved {objects.resolve()}); pass --objects DIR")
-    config = load_config(gripper=args.gripper)
+    config = load_config(args.config, gripper=args.gripper)
     quiet = args.quiet
 
     def progress(done, total, record):

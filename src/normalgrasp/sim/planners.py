@@ -74,8 +74,9 @@ def _detector(cloud: SensedCloud, config: DetectorConfig, count: int) -> Plan:
     if config.ranking.top_k < count:
         config = config.replace(ranking={"top_k": count})
     t0 = time.perf_counter()
-    result = detect(cloud.points_camera, config=config, camera2world=cloud.camera2world)
-    seconds = time.perf_counter() - t0
+    result = detect(cloud.points_camera, cloud.normals_camera, config=config, camera2world=cloud.camera2world,
+                    viewpoint_world=cloud.camera2world[:3, 3] if cloud.normals_camera is None else None)
+    seconds = time.perf_counter() - t0 + cloud.seconds
     k = min(count, len(result))
     return Plan(result.grasps2world[:k], result.openings[:k], result.scores[:k], result.bands[:k], result.reason, seconds)
 

@@ -22,8 +22,11 @@ import numpy as np
 
 from ..errors import ConfigError, require
 from ..frames import invert_transform, transform_points
+from ..scenes import look_at
 
-MODES = ("partial", "complete")
+MODES = ("partial", "complete", "multiview")
+MULTIVIEW_AZIMUTHS_DEG = (0.0, 120.0, 240.0)  # the extra cameras turn about the object by these
+MULTIVIEW_REACH = np.array([0.3, 0.3, 0.35])  # m, the fused box around the object
 
 
 @dataclass(frozen=True)
@@ -69,22 +72,12 @@ class SensedCloud:
     camera2world: np.ndarray
     object_mask: np.ndarray
     mode: str
+    normals_camera: "np.ndarray | None" = None  # multiview: the fused surface's normals
+    seconds: float = 0.0  # time spent making the cloud that a robot would also spend (fusion)
 
     @property
     def points_world(self) -> np.ndarray:
         return transform_points(self.camera2world, self.points_camera)
-
-
-def look_at(eye_world: np.ndarray, target_world: np.ndarray) -> np.ndarray:
-    """``camera2world (4, 4)`` of a camera at ``eye_world`` looking at ``target_world`` with world z up."""
-    f = target_world - eye_world
-    f = f / np.linalg.norm(f)
-    r = np.cross(f, [0.0, 0.0, 1.0])
-    r /= np.linalg.norm(r)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([r, np.cross(f, r), f])
-    T[:3, 3] = eye_world
-    return T
 
 
 def random_camera(target_world: np.ndarray, params: SensorParams, rng: np.random.Generator) -> np.ndarray:
@@ -113,6 +106,8 @@ def sense(render_mesh, object2world: np.ndarray, table_half: tuple, camera2world
 
     if mode not in MODES:
         raise ConfigError(f"sensor mode must be one of {', '.join(MODES)}, got '{mode}'")
+    if mode == "multiview":
+        return _multiview(render_mesh, object2world, table_half, camera2world, params, rng)
     verts_world = transform_points(object2world, np.asarray(render_mesh.vertices, dtype=float))
     scene = o3d.t.geometry.RaycastingScene()
     obj_mesh = o3d.t.geometry.TriangleMesh()
@@ -171,3 +166,39 @@ def _complete(render_mesh, object2world, world2camera, pts, is_object, params: S
     out = np.vstack([table, samples_camera])
     mask = np.r_[np.zeros(len(table), bool), np.ones(len(samples_camera), bool)]
     return out, mask
+
+
+def _multiview(render_mesh, object2world, table_half, camera2world, params: SensorParams, rng):
+    """Partial views from ``camera2world`` and from cameras turned about the vertical through the
+    object by :data:`MULTIVIEW_AZIMUTHS_DEG`, each with its own noise, fused by a TSDF
+    (:func:`normalgrasp.fusion.fuse`). The cloud is returned in the world frame (identity pose)."""
+    import time
+
+    from ..fusion import Frame, fuse
+
+    centre = object2world[:3, 3]
+    frames, t_fuse = [], 0.0
+    for az in np.radians(MULTIVIEW_AZIMUTHS_DEG):
+        c, s = np.cos(az), np.sin(az)
+        turn = np.eye(4)
+        turn[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+        turn[:3, 3] = centre - turn[:3, :3] @ centre
+        cam = turn @ camera2world
+        view = sense(render_mesh, object2world, table_half, cam, "partial", params, rng)
+        frames.append(Frame(_depth_image(view.points_camera, params), (params.fx, params.fy, params.cx, params.cy), cam))
+    t0 = time.perf_counter()
+    points_world, normals_world = fuse(frames, voxel=0.002, bounds=(centre - MULTIVIEW_REACH, centre + MULTIVIEW_REACH))
+    t_fuse += time.perf_counter() - t0
+    is_object = points_world[:, 2] > 0.005
+    return SensedCloud(points_world, np.eye(4), is_object, "multiview", normals_world, t_fuse)
+
+
+def _depth_image(points_camera: np.ndarray, params: SensorParams) -> np.ndarray:
+    """The sensor's depth image (m, 0 = missing) from its back-projected points."""
+    depth = np.zeros((params.height, params.width))
+    z = points_camera[:, 2]
+    u = np.round(params.fx * points_camera[:, 0] / z + params.cx).astype(int)
+    v = np.round(params.fy * points_camera[:, 1] / z + params.cy).astype(int)
+    ok = (u >= 0) & (u < params.width) & (v >= 0) & (v < params.height)
+    depth[v[ok], u[ok]] = z[ok]
+    return depth

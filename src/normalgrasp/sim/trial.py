@@ -97,9 +97,9 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
 
 
 def detector_config(mode: str, config: "DetectorConfig | None" = None) -> DetectorConfig:
-    """The detector configuration of a sensing mode: complete clouds orient normals outward."""
+    """The detector configuration of a sensing mode: complete and fused clouds orient normals outward."""
     config = config or DetectorConfig()
-    return config.replace(normals={"orientation": "outward"}) if mode == "complete" else config
+    return config.replace(normals={"orientation": "outward"}) if mode in ("complete", "multiview") else config
 
 
 def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "normalgrasp", attempts: int = 1,
