@@ -100,7 +100,9 @@ def test_scene_from_json_matches_the_result(detection, grasps_file):
     np.testing.assert_allclose(scene.openings, result.openings, atol=1e-8)
     assert scene.bands == result.bands
     assert scene.gripper == result.config.gripper
-    assert len(scene.rejected2world) == 0  # grasps.json carries no rejected candidates
+    n = min(100, len(result.rejected["scores"]))  # grasps.json carries the best 100 rejected candidates
+    assert len(scene.rejected2world) == n
+    np.testing.assert_allclose(scene.rejected2world, result.rejected["grasps2world"][:n], atol=1e-8)
 
 
 @pytest.mark.parametrize("layout", ["list", "arrays"])

@@ -26,6 +26,7 @@ SCHEMA = "normalgrasp.grasps/1"
 MIN_POINTS = 10
 MAX_EXTENT_M, MIN_EXTENT_M = 5.0, 0.005
 REJECTED_KEPT = 500
+REJECTED_IN_JSON = 100  # the best rejected candidates written to grasps.json, for viewers
 VERDICTS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
             "hand hits points")
 
@@ -98,6 +99,10 @@ class GraspResult:
                           "origin midway between the contacts at the pads' centre; quaternion (w, x, y, z)",
             "grasps": grasps,
             "reason": self.reason,
+            "rejected": [{"pose": [_fl(row) for row in T], "opening": _f(o), "score": _f(s), "reason": why}
+                         for T, o, s, why in zip(self.rejected.get("grasps2world", [])[:REJECTED_IN_JSON],
+                                                 self.rejected.get("openings", []), self.rejected.get("scores", []),
+                                                 self.rejected.get("reasons", []))],
             "meta": {
                 "input": self.source,
                 "version": __version__,
