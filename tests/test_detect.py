@@ -220,3 +220,29 @@ def test_two_boxes_each_get_grasps_with_no_cross_collision():
         local = (points - pose[:3, 3]) @ pose[:3, :3]
         inside = sum(np.all(np.abs(local - c[0, b]) <= h[0, b], axis=1).sum() for b in range(3))
         assert inside <= config.collision.max_points
+
+
+def test_occlusion_check_rejects_the_thesis_grasp_that_relies_on_the_unseen_back():
+    import open3d as o3d
+
+    from normalgrasp.collision import occluded_fraction
+    from normalgrasp.completion import CompletionParams, FreeSpace
+    from normalgrasp.io import make_cloud
+
+    box = scenes.box_mesh((0.06, 0.16, 0.20))
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at([-0.6, 0.0, 0.55], [0, 0, 0.1])  # sees the front (-x) face and the top
+    points = scenes.render_depth([box, table], camera2world, noise_at_1m=0.001, rng=0)
+    thesis = DetectorConfig().replace(completion={"method": "none"}, collision={"max_occluded": 1.0})
+    a = detect(points, camera2world=camera2world, config=thesis)
+    assert len(a) > 0
+    # its far pad rests on the top face's far edge: where it would go, the camera saw the box's top instead
+    cloud = make_cloud(points, camera2world=camera2world)
+    seen = FreeSpace(cloud.camera_position_world, cloud.points_world, CompletionParams())
+    hidden = occluded_fraction(a.grasps2world[:1], a.widths[:1], thesis.gripper, seen, 0.002)
+    assert hidden[0] > 0.9
+    checked = detect(points, camera2world=camera2world, config=thesis.replace(collision={"max_occluded": 0.25}))
+    assert len(checked) == 0 and "far pad in occluded space" in checked.rejected["reasons"]
+    # with the unseen back completed, the grasps close across the 6 cm depth
+    completed = detect(points, camera2world=camera2world)
+    assert len(completed) > 0 and abs(completed.widths[0] - 0.06) < 0.01
