@@ -19,7 +19,7 @@ from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals
 from .preprocess import preprocess
 from .ranking import band, select, select_per_object
-from .sampling import candidate_frames, desired_normals, sample_points
+from .sampling import candidate_frames, desired_normals, level, level_duplicates, sample_points
 from .spatial import build_grid
 
 SCHEMA = "normalgrasp.grasps/1"
@@ -260,10 +260,16 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     tree = cKDTree(points_world)
     mean_normals = desired_normals(tree, normals_world, samples_world, 0.5 * g.pad_width)
     up = scene.plane.normal if scene.plane is not None else _unit(cloud.camera_position_world - samples_world.mean(axis=0))
+    again = level_duplicates(samples_world, mean_normals, scene.plane, config.sampling.level_below)
+    if len(again):
+        chosen = np.concatenate([chosen, chosen[again]])
+        samples_world = points_world[chosen]
+        mean_normals = np.concatenate([mean_normals, level(mean_normals[again], up)])
     x, u, v = candidate_frames(mean_normals, up, config.sampling.rotations, rng)
     widths = config.sampling.resolved_widths(g.max_opening)
     n_candidates = len(chosen) * config.sampling.rotations * len(widths)
-    rep.stage("sampling", len(region), n_candidates, samples=len(chosen), rotations=config.sampling.rotations,
+    rep.stage("sampling", len(region), n_candidates, samples=len(chosen) - len(again), level_axes=len(again),
+              rotations=config.sampling.rotations,
               widths=[float(w) for w in widths])
 
     grid = build_grid(points_world, max(0.01, 0.5 * g.pad_width))

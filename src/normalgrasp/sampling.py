@@ -29,13 +29,17 @@ class SamplingParams:
     ``samples`` voxels), or 'auto' (exact while points x samples <= 3e8).
     widths : nominal opening sweep in metres, or None for 0.02, 0.03, ... up to the gripper's
     maximum opening (thesis: 2 ... 10 cm).
-    rotations : steps about the closing axis (thesis: 12 of 30 degrees)."""
+    rotations : steps about the closing axis (thesis: 12 of 30 degrees).
+    level_below : samples lower than this (m) above the table whose surface is tilted also get a
+    level closing axis (the desired normal made horizontal): a closing axis tilted like the
+    surface of a low object would put the lower finger through the table (0 disables)."""
 
     samples: "int | None" = None
     max_samples: int = 20_000
     method: str = "auto"
     widths: "tuple | None" = None
     rotations: int = 12
+    level_below: float = 0.04
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -123,6 +127,20 @@ def desired_normals(tree, normals_world: np.ndarray, samples_world: np.ndarray, 
     mean = np.einsum("nk,nkj->nj", valid, normals_world[np.where(valid, idx, 0)])
     norm = np.linalg.norm(mean, axis=1, keepdims=True)
     return mean / np.where(norm > 0, norm, 1.0)
+
+
+def level_duplicates(samples_world, desired_normals_world, plane, below: float) -> np.ndarray:
+    """Indices of the samples to try again with a level closing axis (see ``level_below``)."""
+    if plane is None or below <= 0:
+        return np.zeros(0, dtype=np.int64)
+    tilt = np.abs(desired_normals_world @ plane.normal)
+    return np.flatnonzero((plane.height(samples_world) < below) & (tilt > 0.05) & (tilt < 0.95))
+
+
+def level(normals_world: np.ndarray, up_world: np.ndarray) -> np.ndarray:
+    """Unit vectors: ``normals_world`` with their component along ``up_world`` removed."""
+    h = normals_world - np.outer(normals_world @ up_world, up_world)
+    return h / np.linalg.norm(h, axis=1, keepdims=True)
 
 
 def candidate_frames(desired_normals_world: np.ndarray, up_world: np.ndarray, rotations: int, rng: np.random.Generator):
