@@ -10,7 +10,9 @@ import numpy as np
 import numba
 from numba import njit, prange
 
-numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # TBB last: old TBB builds warn
+# workqueue: always present and safe to fork (the simulator forks trial workers); GNU OpenMP is not
+# after it has run in the parent, and the TBB found here is too old
+numba.config.THREADING_LAYER = "workqueue"
 
 
 @njit(cache=True, inline="always")
