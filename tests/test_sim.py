@@ -135,6 +135,10 @@ def test_small_benchmark_writes_report_and_results(tmp_path, planner):
     assert all(r["success"] or r["reason"] in REASONS for r in saved["trials"])
     report = (out / "report.md").read_text()
     assert "| **Success Rate** |" in report and "pad_friction" in report
+    if planner == "normalgrasp" and any(r["attempts"] for r in saved["trials"]):
+        assert "## Trials seen" in report  # PNGs of executed trials, drawn with the viewer
+        images = sorted((out / "trials").glob("*.png"))
+        assert images and all(p.stat().st_size > 10_000 for p in images)
     assert results["meta"]["objects"]["box_a"]["mass_kg"] == pytest.approx(0.2)
 
 

@@ -100,10 +100,52 @@ def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: in
     }
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    images = trial_images(records, assets, seed, mode, config, params, sensor, out) if planner == "normalgrasp" else []
     _write(out / "results.json", json.dumps(results, indent=1))
-    _write(out / "report.md", report_markdown(results))
+    _write(out / "report.md", report_markdown(results) + _images_markdown(images))
     bar_chart(results, out / "success_rate.png")
     return results
+
+
+TRIAL_IMAGES = 2  # successful and failed trials drawn in the report, each
+
+
+def trial_images(records, assets, seed, mode, config, params, sensor, out: Path) -> list:
+    """PNGs of the first few successful and failed trials that executed a grasp: the sensed
+    cloud and the detector's grasps, the executed (top) one first. Returns ``(path, caption)``."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return []
+    from ..io import make_cloud
+    from ..pipeline import detect
+    from ..viz import render
+    from .trial import place_and_sense
+
+    index = {a.name: i for i, a in enumerate(assets)}
+    picked = []
+    for wanted in (True, False):
+        picked += [r for r in records if r["success"] == wanted and r.get("attempts")][:TRIAL_IMAGES]
+    images = []
+    for r in picked:
+        i, t = index[r["object"]], r["trial"]
+        _, _, _, cloud, _ = place_and_sense(assets[i], np.random.SeedSequence([seed, i, t]), mode, config, params, sensor)
+        world = make_cloud(cloud.points_camera, cloud.normals_camera, camera2world=cloud.camera2world)
+        result = detect(world, config=config)
+        path = out / "trials" / f"{r['object']}_trial{t}.png"
+        render(result, world, png=path)
+        outcome = "success" if r["success"] else r["reason"]
+        images.append((path.relative_to(out), f"{r['object']} trial {t}: {outcome}, score {r['score']}"))
+    return images
+
+
+def _images_markdown(images) -> str:
+    if not images:
+        return ""
+    lines = ["", "## Trials seen", "", "The sensed cloud and the detector's grasps (rank 1 is the one executed).", ""]
+    for path, caption in images:
+        lines += [f"![{caption}]({path.as_posix()})", "", f"*{caption}*", ""]
+    return "\n".join(lines)
 
 
 def detector_fingerprint() -> str:

@@ -102,6 +102,19 @@ def detector_config(mode: str, config: "DetectorConfig | None" = None) -> Detect
     return config.replace(normals={"orientation": "outward"}) if mode in ("complete", "multiview") else config
 
 
+def place_and_sense(obj: ObjectAsset, seed, mode: str, config: DetectorConfig, params: SimParams, sensor: SensorParams):
+    """Steps 1-2 of a trial, reproducible from ``seed``: returns ``(scene, object2world,
+    camera2world, cloud, rng)``, the generator left where planning takes it up."""
+    rng = np.random.default_rng(seed)
+    scene = Scene(obj, config.gripper, params)
+    object2world = scene.drop(random_placement(obj, rng))
+    lo, hi = obj.render.bounds
+    centre_world = object2world[:3, :3] @ (0.5 * (lo + hi)) + object2world[:3, 3]
+    camera2world = random_camera(centre_world, sensor, rng)
+    cloud = sense(obj.render, object2world, TABLE_HALF, camera2world, mode, sensor, rng)
+    return scene, object2world, camera2world, cloud, rng
+
+
 def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "normalgrasp", attempts: int = 1,
               params: SimParams = SimParams(), sensor: SensorParams = SensorParams(),
               config: "DetectorConfig | None" = None) -> dict:
@@ -112,14 +125,8 @@ def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "nor
     ``score`` and ``band`` of the last executed grasp, ``planning_seconds``, ``attempts``.
     """
     t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
     config = detector_config(mode, config)
-    scene = Scene(obj, config.gripper, params)
-    object2world = scene.drop(random_placement(obj, rng))
-    lo, hi = obj.render.bounds
-    centre_world = object2world[:3, :3] @ (0.5 * (lo + hi)) + object2world[:3, 3]
-    camera2world = random_camera(centre_world, sensor, rng)
-    cloud = sense(obj.render, object2world, TABLE_HALF, camera2world, mode, sensor, rng)
+    scene, object2world, camera2world, cloud, rng = place_and_sense(obj, seed, mode, config, params, sensor)
     grasps = plan(planner, cloud, config, attempts, rng)
     record = {
         "object": obj.name, "mode": mode, "planner": planner, "success": False, "reason": "no grasp",
