@@ -161,15 +161,18 @@ def main(argv=None) -> int:
 
 
 def scaling(points_camera, camera2world, config, tmp, png):
-    """Total seconds vs samples (1k-50k) at thesis scale, and vs cloud size (25k-1M points)."""
+    """Total seconds vs samples (1k-50k, on a 1280 x 960 view whose objects hold enough points),
+    and vs cloud size (25k-1.9M points, default samples)."""
     import open3d as o3d
 
     rows = {"samples": [], "points": []}
-    path = Path(tmp) / "tabletop.ply"
+    dense, dense_pose = scenes.tabletop(seed=0, width=1280, height=960, fx=1050.0)
+    path = Path(tmp) / "dense.ply"
+    o3d.io.write_point_cloud(str(path), o3d.geometry.PointCloud(o3d.utility.Vector3dVector(dense)))
     for n in (1000, 5000, 10000, 19200, 30000, 50000):
-        res = time_file(path, 2, config.replace(sampling={"samples": n, "max_samples": n}), camera2world=camera2world)
-        rows["samples"].append((n, res["seconds"]["total"]))
-        print(f"  samples {n:>6}: {res['seconds']['total']:.3f} s")
+        res = time_file(path, 2, config.replace(sampling={"samples": n, "max_samples": n}), camera2world=dense_pose)
+        rows["samples"].append((res["samples"], res["seconds"]["total"]))
+        print(f"  samples {res['samples']:>6} ({len(dense)} points): {res['seconds']['total']:.3f} s")
     for w, h in ((213, 160), (427, 320), (640, 480), (1280, 960), (1600, 1200)):
         pts, T = scenes.tabletop(seed=0, width=w, height=h, fx=525.0 * w / 640)
         p = Path(tmp) / f"t{w}.ply"
@@ -184,7 +187,7 @@ def scaling(points_camera, camera2world, config, tmp, png):
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
-        for a, key, label in ((ax[0], "samples", "samples (243k-point scene)"), (ax[1], "points", "cloud points (default samples)")):
+        for a, key, label in ((ax[0], "samples", "samples (a 1280 x 960 view)"), (ax[1], "points", "cloud points (default samples)")):
             xs, ys = zip(*rows[key])
             a.plot(xs, ys, "o-")
             a.set_xlabel(label)
