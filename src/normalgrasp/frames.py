@@ -113,9 +113,3 @@ def graspnet_rotation_from_gripper(R_gripper2world: np.ndarray) -> np.ndarray:
     """
     R = np.asarray(R_gripper2world)
     return R[..., [2, 0, 1]]
-
-
-def rotation_angle_between(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """Geodesic angle (rad) between rotations ``Ra (n, 3, 3)`` and ``Rb (n, 3, 3)``."""
-    trace = np.einsum("nij,nij->n", Ra, Rb)
-    return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
