@@ -43,11 +43,15 @@ def run(args) -> int:
         raise InputError(f"objects directory '{objects}' not found (resolved {objects.resolve()}); pass --objects DIR")
     config = load_config(args.config, gripper=args.gripper)
     quiet = args.quiet
+    live = not quiet and sys.stderr.isatty()  # progress only where someone watches
 
     def progress(done, total, record):
-        if not quiet:
+        if live:
             state = "ok" if record["success"] else record["reason"]
-            print(f"[{done:>4}/{total}] {record['object']} trial {record['trial']}: {state}", file=sys.stderr, flush=True)
+            sys.stderr.write(f"\r\033[K[{done:>4}/{total}] {record['object']} trial {record['trial']}: {state}")
+            sys.stderr.flush()
+            if done == total:
+                sys.stderr.write("\n")
 
     only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
     results = run_benchmark(objects, args.trials, args.mode, args.seed, args.output, args.planner, args.workers,
