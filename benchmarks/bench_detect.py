@@ -25,7 +25,7 @@ import numpy as np
 
 from normalgrasp import detect, load_cloud, reference, scenes
 from normalgrasp.config import DetectorConfig
-from normalgrasp.contacts import candidates_from_contacts, close_fingers
+from normalgrasp.contacts import close_fingers
 from normalgrasp.io import make_cloud
 from normalgrasp.normals import estimate_normals
 from normalgrasp.preprocess import preprocess

@@ -1,10 +1,8 @@
 """Known-answer tests of the detector on synthetic scenes."""
 
-import dataclasses
 import json
 
 import numpy as np
-import pytest
 from conftest import random_rigid
 
 from normalgrasp import detect, scenes

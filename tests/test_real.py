@@ -6,7 +6,6 @@ from conftest import REAL, needs_shared
 
 from normalgrasp import detect, load_cloud
 from normalgrasp.collision import boxes_world, hand_boxes
-from normalgrasp.pipeline import detect as detect_fn  # noqa: F401
 from normalgrasp.preprocess import Plane
 from normalgrasp.reference import box_corners
 
