@@ -15,7 +15,8 @@ import numpy as np
 
 from ..config import DetectorConfig
 from ..errors import ConfigError
-from ..frames import invert_transform, transform_points
+from ..frames import invert_transform, matrix_from_quaternion_wxyz, transform_points
+from ..reference import box_corners
 from .sensor import SensedCloud
 
 PLANNERS = ("normalgrasp", "random")
@@ -23,7 +24,6 @@ RANDOM_TRIES = 4000  # candidate poses drawn per plan by the random planner
 OBJECT_HEIGHT = 0.01  # the random planner treats points this high above the table as the object, m
 TABLE_CLEARANCE = 0.005  # m, the random planner's hand boxes must stay this high above the table
 HAND_REACH = 0.3  # m, cloud points farther than this from the object cannot touch the hand
-CORNERS = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
 
 
 @dataclass
@@ -109,7 +109,7 @@ def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.rand
 
 def _hand_free(gripper2world: np.ndarray, points_world: np.ndarray, boxes: dict) -> bool:
     for centre, size in boxes.values():
-        if np.any(transform_points(gripper2world, centre + 0.5 * size * CORNERS)[:, 2] < TABLE_CLEARANCE):
+        if np.any(transform_points(gripper2world, box_corners(centre, 0.5 * size))[:, 2] < TABLE_CLEARANCE):
             return False
     local = transform_points(np.linalg.inv(gripper2world), points_world)
     for centre, size in boxes.values():
@@ -121,10 +121,4 @@ def _hand_free(gripper2world: np.ndarray, points_world: np.ndarray, boxes: dict)
 def _random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
     """Uniform random rotation matrices ``(n, 3, 3)`` from normalised Gaussian quaternions (w, x, y, z)."""
     q = rng.normal(size=(n, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], axis=1)
+    return matrix_from_quaternion_wxyz(q / np.linalg.norm(q, axis=1, keepdims=True))
