@@ -56,18 +56,8 @@ def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: in
         raise ConfigError(f"mode must be one of {', '.join(MODES)}, got '{mode}'")
     if planner not in PLANNERS:
         raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}, got '{planner}'")
-    folders = list_objects(objects_dir)
-    if objects:
-        names = {f.name: f for f in folders}
-        missing = [n for n in objects if n not in names]
-        if missing:
-            raise ConfigError(f"object '{missing[0]}' is not in {objects_dir} (known: {', '.join(names)})")
-        folders = [names[n] for n in objects]
     config = detector_config(mode, config)
-    masses = read_masses(objects_dir)
-    assets = [load_object(f, params, masses) for f in folders]
-    for i, obj in enumerate(assets):  # fill the stable-pose cache once, before the workers fork
-        random_placement(obj, np.random.default_rng(0))
+    assets = load_assets(objects_dir, objects, params)
     tasks = [(i, t) for i in range(len(assets)) for t in range(trials)]
 
     def work(task):
@@ -107,6 +97,23 @@ def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: in
     return results
 
 
+def load_assets(objects_dir, objects=None, params: SimParams = SimParams()) -> list:
+    """The :class:`ObjectAsset` of every object folder in ``objects_dir`` (or of the folder names
+    in ``objects``, in that order), their stable poses computed before any worker forks."""
+    folders = list_objects(objects_dir)
+    if objects:
+        names = {f.name: f for f in folders}
+        missing = [n for n in objects if n not in names]
+        if missing:
+            raise ConfigError(f"object '{missing[0]}' is not in {objects_dir} (known: {', '.join(names)})")
+        folders = [names[n] for n in objects]
+    masses = read_masses(objects_dir)
+    assets = [load_object(f, params, masses) for f in folders]
+    for obj in assets:  # fill the stable-pose cache once, before the workers fork
+        random_placement(obj, np.random.default_rng(0))
+    return assets
+
+
 TRIAL_IMAGES = 2  # successful and failed trials drawn in the report, each
 
 
@@ -117,9 +124,6 @@ def trial_images(records, assets, seed, mode, config, params, sensor, out: Path)
         import matplotlib  # noqa: F401
     except ImportError:
         return []
-    from ..io import make_cloud
-    from ..pipeline import detect
-    from ..viz import render
     from .trial import place_and_sense
 
     index = {a.name: i for i, a in enumerate(assets)}
@@ -130,13 +134,21 @@ def trial_images(records, assets, seed, mode, config, params, sensor, out: Path)
     for r in picked:
         i, t = index[r["object"]], r["trial"]
         _, _, _, cloud, _ = place_and_sense(assets[i], np.random.SeedSequence([seed, i, t]), mode, config, params, sensor)
-        world = make_cloud(cloud.points_camera, cloud.normals_camera, camera2world=cloud.camera2world)
-        result = detect(world, config=config)
         path = out / "trials" / f"{r['object']}_trial{t}.png"
-        render(result, world, png=path)
+        cloud_png(cloud, config, path)
         outcome = "success" if r["success"] else r["reason"]
         images.append((path.relative_to(out), f"{r['object']} trial {t}: {outcome}, score {r['score']}"))
     return images
+
+
+def cloud_png(cloud, config: DetectorConfig, path: Path) -> None:
+    """A PNG of a sensed cloud and the detector's grasps on it, drawn by :mod:`normalgrasp.viz`."""
+    from ..io import make_cloud
+    from ..pipeline import detect
+    from ..viz import render
+
+    world = make_cloud(cloud.points_camera, cloud.normals_camera, camera2world=cloud.camera2world)
+    render(detect(world, config=config), world, png=path)
 
 
 def _images_markdown(images) -> str:
@@ -270,14 +282,20 @@ def report_markdown(results: dict) -> str:
         lines += [f"- {v} x {k}" for k, v in s["no_grasp_reasons"].items()]
     if s["planning_seconds_mean"] is not None:
         lines += ["", f"Planning time per cloud: mean {s['planning_seconds_mean']:.2f} s, max {s['planning_seconds_max']:.2f} s."]
-    lines += ["", "## Physical parameters", "", "| parameter | value |", "|---|---|"]
-    lines += [f"| {k} | {v} |" for k, v in m["physics"].items()]
-    lines += ["", "## Sensor", "", "| parameter | value |", "|---|---|"]
-    lines += [f"| {k} | {v} |" for k, v in m["sensor"].items()]
+    return "\n".join(lines + parameter_markdown(m))
+
+
+def parameter_markdown(meta: dict, tables=("physics", "sensor")) -> list:
+    """Report lines: a table per parameter group of ``meta`` named in ``tables``, the objects, the gripper."""
+    titles = {"physics": "Physical parameters", "sensor": "Sensor", "clutter": "Clutter protocol"}
+    lines = []
+    for key in tables:
+        lines += ["", f"## {titles[key]}", "", "| parameter | value |", "|---|---|"]
+        lines += [f"| {k} | {v} |" for k, v in meta[key].items()]
     lines += ["", "## Objects", "", "| object | mass kg | mass source | convex parts |", "|---|---|---|---|"]
-    lines += [f"| {k} | {v['mass_kg']:.4g} | {v['mass_source']} | {v['convex_parts']} |" for k, v in m["objects"].items()]
-    lines += ["", f"Gripper: {json.dumps(m['detector']['gripper'])}", ""]
-    return "\n".join(lines)
+    lines += [f"| {k} | {v['mass_kg']:.4g} | {v['mass_source']} | {v['convex_parts']} |" for k, v in meta["objects"].items()]
+    lines += ["", f"Gripper: {json.dumps(meta['detector']['gripper'])}", ""]
+    return lines
 
 
 def bar_chart(results: dict, path: Path) -> None:

@@ -115,21 +115,30 @@ class Hand:
         """Command the fingers past closed so that the actuator presses with its force limit."""
         data.ctrl[self.actuator] = -0.5 * self.gripper.max_opening
 
-    def deepest_contact(self, data, others: np.ndarray) -> tuple:
-        """``(depth m >= 0, hand geom id, other geom id)`` of the deepest contact between a hand geom
-        and a geom id in ``others``; ``(0.0, -1, -1)`` when there is none."""
+    def park(self, data) -> None:
+        """Teleport the hand to :data:`HAND_PARK` with the fingers closed, where a reset model has it."""
+        park2world = np.eye(4)
+        park2world[:3, 3] = HAND_PARK
+        self.place(data, park2world, 0.0)
+
+    def contacts(self, data, others: np.ndarray) -> tuple:
+        """``(contact indices, hand geom ids, other geom ids)`` of every contact between a hand geom
+        and a geom id in ``others`` (MuJoCo contacts: touching or penetrating)."""
         n = data.ncon
-        if n == 0:
-            return 0.0, -1, -1
-        g1, g2, dist = data.contact.geom1[:n], data.contact.geom2[:n], data.contact.dist[:n]
+        g1, g2 = data.contact.geom1[:n], data.contact.geom2[:n]
         a = np.isin(g1, self.geoms) & np.isin(g2, others)
         b = np.isin(g2, self.geoms) & np.isin(g1, others)
         hit = np.flatnonzero(a | b)
+        return hit, np.where(a[hit], g1[hit], g2[hit]), np.where(a[hit], g2[hit], g1[hit])
+
+    def deepest_contact(self, data, others: np.ndarray) -> tuple:
+        """``(depth m >= 0, hand geom id, other geom id)`` of the deepest contact between a hand geom
+        and a geom id in ``others``; ``(0.0, -1, -1)`` when there is none."""
+        hit, mine, other = self.contacts(data, others)
         if not len(hit):
             return 0.0, -1, -1
-        k = hit[np.argmin(dist[hit])]
-        mine, other = (g1[k], g2[k]) if a[k] else (g2[k], g1[k])
-        return float(max(0.0, -dist[k])), int(mine), int(other)
+        k = np.argmin(data.contact.dist[hit])
+        return float(max(0.0, -data.contact.dist[hit[k]])), int(mine[k]), int(other[k])
 
     def pads_touching(self, data, others: np.ndarray) -> list:
         """For each pad, whether it is in contact with any geom id in ``others``."""

@@ -1,6 +1,7 @@
-"""The MuJoCo scene: a table and one object, dropped at a random stable pose and settled.
+"""The MuJoCo scene: a table and one object (or several, for clutter), dropped at random stable
+poses and settled.
 
-World frame: z up, the table's top face is the plane z = 0. The object's body frame is its
+World frame: z up, the table's top face is the plane z = 0. An object's body frame is its
 mesh file's frame, so ``object2world`` maps the render mesh's vertices to the world.
 Each ``o convex_N`` part of the V-HACD OBJ becomes its own mesh geom (MuJoCo collides a mesh
 geom as its convex hull). The object's mass is the MANIFEST ``mass_kg_approx`` or, when absent,
@@ -24,6 +25,7 @@ from .params import SimParams
 TABLE_HALF = (0.5, 0.5, 0.025)
 PLACE_RANGE = 0.05  # object centre drawn uniformly in [-0.05, 0.05]^2 m around the table centre
 DROP_HEIGHT = 0.005  # the lowest point starts this high above the table, m
+REMOVED_PARK = (0.0, 0.0, -1.0)  # m; removed objects float here, below the table, without contacts
 MIN_PART_VOLUME = 1e-9  # m^3; smaller V-HACD parts are dropped (degenerate hulls)
 
 
@@ -130,70 +132,131 @@ def random_placement(obj: ObjectAsset, rng: np.random.Generator) -> np.ndarray:
     return T
 
 
-class Scene:
-    """A compiled table + object + hand model and its data.
+def centre_world(obj: ObjectAsset, object2world: np.ndarray) -> np.ndarray:
+    """``(3,)`` world position of the centre of ``obj``'s render-mesh bounding box, m."""
+    lo, hi = obj.render.bounds
+    return object2world[:3, :3] @ (0.5 * (lo + hi)) + object2world[:3, 3]
 
-    ``object_geoms`` and ``table_geoms`` are geom-id arrays for contact queries;
-    ``object2world()`` is the object's current pose.
+
+def body_names(objects) -> list:
+    """MuJoCo body names: ``object`` for one :class:`ObjectAsset`, ``object0`` ... for a list."""
+    return ["object"] if isinstance(objects, ObjectAsset) else [f"object{j}" for j in range(len(objects))]
+
+
+class Scene:
+    """A compiled table + objects + hand model and its data.
+
+    ``objects`` is one :class:`ObjectAsset` (the single-object benchmark) or a list of them
+    (clutter); ``objs`` is always the list. ``bodies (k,)`` are their body ids,
+    ``geom_object (ngeom,)`` maps a geom id to its object's index (-1: table or hand),
+    ``object_geoms`` and ``table_geoms`` are geom-id arrays for contact queries, ``present (k,)``
+    marks the objects not yet removed; ``object2world(j)`` is object j's current pose.
     """
 
-    def __init__(self, obj: ObjectAsset, gripper: GripperGeometry, params: SimParams):
+    def __init__(self, objects, gripper: GripperGeometry, params: SimParams):
         mujoco = require("mujoco", "sim")
-        self.obj, self.gripper, self.params = obj, gripper, params
-        self.model = mujoco.MjModel.from_xml_string(scene_xml(obj, gripper, params))
+        self.objs = [objects] if isinstance(objects, ObjectAsset) else list(objects)
+        self.gripper, self.params = gripper, params
+        self.model = mujoco.MjModel.from_xml_string(scene_xml(objects, gripper, params))
         B, G = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM
-        self.body = mujoco.mj_name2id(self.model, B, "object")
-        self.model.body_inertia[self.body] *= obj.mass / self.model.body_mass[self.body]
-        self.model.body_mass[self.body] = obj.mass
-        self.object_geoms = np.flatnonzero(self.model.geom_bodyid == self.body)
+        self.bodies = np.array([mujoco.mj_name2id(self.model, B, name) for name in body_names(objects)])
+        self.geom_object = np.full(self.model.ngeom, -1)
+        for j, (body, obj) in enumerate(zip(self.bodies, self.objs)):
+            self.model.body_inertia[body] *= obj.mass / self.model.body_mass[body]
+            self.model.body_mass[body] = obj.mass
+            self.geom_object[self.model.geom_bodyid == body] = j
+        self.object_geoms = np.flatnonzero(self.geom_object >= 0)
         self.table_geoms = np.array([mujoco.mj_name2id(self.model, G, "table")])
-        self.qadr = self.model.jnt_qposadr[self.model.body_jntadr[self.body]]
+        self.qadrs = self.model.jnt_qposadr[self.model.body_jntadr[self.bodies]]
+        self.present = np.ones(len(self.objs), bool)
         self.data = mujoco.MjData(self.model)
         self.hand = Hand(self.model, gripper)
         self._mujoco = mujoco
         self.settled_state = None
 
-    def object2world(self) -> np.ndarray:
+    def geoms_of(self, j: int) -> np.ndarray:
+        """Geom ids of object ``j``."""
+        return np.flatnonzero(self.geom_object == j)
+
+    def describe(self, geom: int) -> str:
+        """What a geom belongs to, for messages: ``table``, ``object`` (one object) or the object's name."""
+        if geom in self.table_geoms:
+            return "table"
+        return "object" if len(self.objs) == 1 else self.objs[self.geom_object[geom]].name
+
+    def object2world(self, j: int = 0) -> np.ndarray:
         T = np.eye(4)
-        T[:3, :3] = self.data.xmat[self.body].reshape(3, 3)
-        T[:3, 3] = self.data.xpos[self.body]
+        T[:3, :3] = self.data.xmat[self.bodies[j]].reshape(3, 3)
+        T[:3, 3] = self.data.xpos[self.bodies[j]]
         return T
+
+    def objects2world(self) -> np.ndarray:
+        """``(k, 4, 4)`` current poses of all objects (removed ones included, parked)."""
+        return np.array([self.object2world(j) for j in range(len(self.objs))])
 
     def unstable(self) -> bool:
         """True when MuJoCo flagged a NaN/inf/huge state since the last reset (it then resets the data)."""
         w = self._mujoco.mjtWarning
         return any(self.data.warning[k].number > 0 for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC))
 
+    def steps(self, seconds: float) -> int:
+        """Time steps in ``seconds`` (at least one)."""
+        return max(1, int(round(seconds / self.params.timestep)))
+
     def step(self, seconds: float) -> None:
-        n = max(1, int(round(seconds / self.params.timestep)))
-        self._mujoco.mj_step(self.model, self.data, nstep=n)
+        self._mujoco.mj_step(self.model, self.data, nstep=self.steps(seconds))
 
     def drop(self, object2world: np.ndarray) -> np.ndarray:
-        """Place the object at ``object2world``, let it settle for ``settle_time`` and remember the
-        settled state for :meth:`reset`. Returns the settled ``object2world``."""
+        """Place the objects at ``object2world`` ((4, 4) for one object, (k, 4, 4) for k), let them
+        settle (:meth:`settle`). Returns the settled poses, same shape."""
         mujoco = self._mujoco
         mujoco.mj_resetData(self.model, self.data)
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(object2world[:3, :3]).ravel())
-        self.data.qpos[self.qadr:self.qadr + 3] = object2world[:3, 3]
-        self.data.qpos[self.qadr + 3:self.qadr + 7] = quat
+        for j, T in enumerate(np.reshape(object2world, (-1, 4, 4))):
+            self._set_pose(j, T)
         mujoco.mj_forward(self.model, self.data)
+        self.settle()
+        return self.objects2world().reshape(np.shape(object2world))
+
+    def settle(self) -> None:
+        """Step ``settle_time``, stop every body and remember the state for :meth:`reset`."""
         self.step(self.params.settle_time)
         self.data.qvel[:] = 0
-        mujoco.mj_forward(self.model, self.data)
+        self._mujoco.mj_forward(self.model, self.data)
         self.settled_state = (self.data.qpos.copy(), self.data.qvel.copy())
-        return self.object2world()
 
     def reset(self) -> None:
-        """Back to the settled object with the hand parked."""
+        """Back to the settled objects with the hand parked."""
         mujoco = self._mujoco
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:], self.data.qvel[:] = self.settled_state
         mujoco.mj_forward(self.model, self.data)
 
+    def remove(self, j: int) -> None:
+        """Take object ``j`` out of the simulation: its geoms stop colliding, gravity compensation
+        holds it still at :data:`REMOVED_PARK`. Call :meth:`settle` afterwards to keep the state."""
+        g = self.geoms_of(j)
+        self.model.geom_contype[g] = 0
+        self.model.geom_conaffinity[g] = 0
+        self.model.body_gravcomp[self.bodies[j]] = 1.0
+        park = np.eye(4)
+        park[:3, 3] = REMOVED_PARK
+        self._set_pose(j, park)
+        self.present[j] = False
+        self._mujoco.mj_forward(self.model, self.data)
 
-def scene_xml(obj: ObjectAsset, gripper: GripperGeometry, params: SimParams) -> str:
-    """The MJCF text of the scene."""
+    def _set_pose(self, j: int, object2world: np.ndarray) -> None:
+        quat = np.zeros(4)
+        self._mujoco.mju_mat2Quat(quat, np.ascontiguousarray(object2world[:3, :3]).ravel())
+        q = self.qadrs[j]
+        self.data.qpos[q:q + 3] = object2world[:3, 3]
+        self.data.qpos[q + 3:q + 7] = quat
+        dof = self.model.jnt_dofadr[self.model.body_jntadr[self.bodies[j]]]
+        self.data.qvel[dof:dof + 6] = 0
+
+
+def object_xml(obj: ObjectAsset, body: str, mesh_prefix: str, params: SimParams) -> tuple:
+    """MJCF ``(mesh assets, body)`` of ``obj`` as the free body ``body``, one mesh geom
+    ``{body}_part{i}`` (mesh ``{mesh_prefix}part{i}``) per convex part with a volume."""
     trimesh = require("trimesh", "sim")
     p = params
     assets, geoms = [], []
@@ -203,11 +266,21 @@ def scene_xml(obj: ObjectAsset, gripper: GripperGeometry, params: SimParams) -> 
                 continue
         except Exception:  # qhull refuses flat or degenerate parts
             continue
-        assets.append(f'<mesh name="part{i}" vertex="{" ".join(f"{x:.7g}" for x in verts.ravel())}" inertia="convex"/>')
-        geoms.append(f'<geom name="object_part{i}" type="mesh" mesh="part{i}" density="1000" '
+        assets.append(f'<mesh name="{mesh_prefix}part{i}" vertex="{" ".join(f"{x:.7g}" for x in verts.ravel())}" inertia="convex"/>')
+        geoms.append(f'<geom name="{body}_part{i}" type="mesh" mesh="{mesh_prefix}part{i}" density="1000" '
                      f'friction="{p.object_friction} {p.torsional_friction} {p.rolling_friction}" rgba="0.2 0.6 0.9 1"/>')
     if not geoms:
         raise InputError(f"object '{obj.name}': no convex part with a volume")
+    return "".join(assets), f'<body name="{body}"><freejoint name="{body}"/>{"".join(geoms)}</body>'
+
+
+def scene_xml(objects, gripper: GripperGeometry, params: SimParams) -> str:
+    """The MJCF text of the scene; ``objects`` is one :class:`ObjectAsset` or a list (see :func:`body_names`)."""
+    p = params
+    objs = [objects] if isinstance(objects, ObjectAsset) else objects
+    names = body_names(objects)
+    prefixes = [""] if isinstance(objects, ObjectAsset) else [f"{name}_" for name in names]
+    assets, bodies = zip(*(object_xml(o, name, prefix, p) for o, name, prefix in zip(objs, names, prefixes)))
     h = hand_xml(gripper, p)
     t = TABLE_HALF
     return f"""<mujoco model="normalgrasp-sim">
@@ -218,7 +291,7 @@ def scene_xml(obj: ObjectAsset, gripper: GripperGeometry, params: SimParams) -> 
 <worldbody>
 <geom name="table" type="box" pos="0 0 {-t[2]}" size="{t[0]} {t[1]} {t[2]}"
  friction="{p.table_friction} {p.torsional_friction} {p.rolling_friction}" rgba="0.8 0.7 0.6 1"/>
-<body name="object"><freejoint name="object"/>{''.join(geoms)}</body>
+{''.join(bodies)}
 {h['worldbody']}
 </worldbody>
 <equality>{h['equality']}</equality>

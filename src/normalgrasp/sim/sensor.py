@@ -65,7 +65,7 @@ class SensedCloud:
 
     points_camera : (n, 3) float, metres, camera frame.
     camera2world : (4, 4).
-    object_mask : (n,) bool, True where the point comes from the object (ground truth, for reports).
+    object_mask : (n,) bool, True where the point comes from an object, not the table (ground truth, for reports).
     """
 
     points_camera: np.ndarray
@@ -98,22 +98,38 @@ def _table_mesh(half_extent: tuple):
     return o3d.t.geometry.TriangleMesh.from_legacy(box)
 
 
+def mesh_scene(render_meshes, objects2world: np.ndarray):
+    """An Open3D ``RaycastingScene`` holding the render meshes (trimeshes, object frames) posed at
+    ``objects2world (k, 4, 4)``; geometry id j is mesh j."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    for mesh, object2world in zip(render_meshes, objects2world):
+        verts_world = transform_points(object2world, np.asarray(mesh.vertices, dtype=float))
+        tmesh = o3d.t.geometry.TriangleMesh()
+        tmesh.vertex.positions = o3d.core.Tensor(verts_world.astype(np.float32))
+        tmesh.triangle.indices = o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.int32))
+        scene.add_triangles(tmesh)
+    return scene
+
+
 def sense(render_mesh, object2world: np.ndarray, table_half: tuple, camera2world: np.ndarray, mode: str,
           params: SensorParams, rng: np.random.Generator) -> SensedCloud:
     """Ray cast the object's render mesh (a trimesh, object frame) posed at ``object2world`` and the
-    table, add the noise model, and back-project to camera-frame points."""
+    table, add the noise model, and back-project to camera-frame points.
+
+    Several objects (``partial`` mode only): ``render_mesh`` a list of k meshes and
+    ``object2world (k, 4, 4)``; ``object_mask`` marks the points of any of them."""
     import open3d as o3d
 
     if mode not in MODES:
         raise ConfigError(f"sensor mode must be one of {', '.join(MODES)}, got '{mode}'")
+    meshes = list(render_mesh) if isinstance(render_mesh, (list, tuple)) else [render_mesh]
+    if len(meshes) > 1 and mode != "partial":
+        raise ConfigError(f"several objects are sensed in partial mode only, got mode '{mode}'")
     if mode == "multiview":
         return _multiview(render_mesh, object2world, table_half, camera2world, params, rng)
-    verts_world = transform_points(object2world, np.asarray(render_mesh.vertices, dtype=float))
-    scene = o3d.t.geometry.RaycastingScene()
-    obj_mesh = o3d.t.geometry.TriangleMesh()
-    obj_mesh.vertex.positions = o3d.core.Tensor(verts_world.astype(np.float32))
-    obj_mesh.triangle.indices = o3d.core.Tensor(np.asarray(render_mesh.faces, dtype=np.int32))
-    obj_id = scene.add_triangles(obj_mesh)
+    scene = mesh_scene(meshes, np.reshape(object2world, (-1, 4, 4)))
     scene.add_triangles(_table_mesh(table_half))
     world2camera = invert_transform(camera2world)
     rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
@@ -147,7 +163,7 @@ def sense(render_mesh, object2world: np.ndarray, table_half: tuple, camera2world
     zn = pts[:, 2]
     noisy = zn + rng.normal(0.0, params.sigma_1m * zn ** 2)
     pts = pts * (noisy / zn)[:, None]
-    is_object = gid[ok] == obj_id
+    is_object = gid[ok] < len(meshes)
     if mode == "complete":
         pts, is_object = _complete(render_mesh, object2world, world2camera, pts, is_object, params, rng)
     return SensedCloud(np.ascontiguousarray(pts), camera2world, is_object, mode)

@@ -28,7 +28,7 @@ import numpy as np
 from ..config import DetectorConfig
 from .params import SimParams
 from .planners import plan
-from .scene import TABLE_HALF, ObjectAsset, Scene, random_placement
+from .scene import TABLE_HALF, ObjectAsset, Scene, centre_world, random_placement
 from .sensor import SensorParams, random_camera, sense
 
 REASONS = ("no grasp", "collision on approach", "empty close", "slip", "unstable")
@@ -41,23 +41,44 @@ class Outcome:
 
     success: bool
     reason: "str | None"
-    lift: float  # object centre-of-mass rise at the end, m
+    lift: float  # target object's centre-of-mass rise at the end, m
     opening: float  # finger opening after closing, m
     detail: str = ""
+    target: int = 0  # index of the object the grasp was on (see execute)
+    touched: tuple = ()  # indices of the objects a hand geom touched during approach and close
+
+    @property
+    def neighbour_hit(self) -> bool:
+        """The hand touched an object other than the target during approach or close."""
+        return any(j != self.target for j in self.touched)
 
     def to_dict(self) -> dict:
         return {"success": self.success, "reason": self.reason, "lift": round(self.lift, 5),
                 "closed_opening": round(self.opening, 5), "detail": self.detail}
 
 
-def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
-    """Run steps 1-4 from the scene's settled state; see the module docstring."""
+def execute(scene: Scene, gripper2world: np.ndarray, opening: float, target: int = 0) -> Outcome:
+    """Run steps 1-4 from the scene's settled state; see the module docstring.
+
+    target : the object the grasp is meant for (with several objects: the one nearest the grasp
+    centre). After closing, the target becomes the object the pads touch (both pads, else one,
+    ties to ``target``); lift and hold are judged on it. Without a close (collision on
+    approach) it stays ``target``.
+    """
     import mujoco
 
     p, hand, data, model = scene.params, scene.hand, scene.data, scene.model
     scene.reset()
-    start = data.xipos[scene.body].copy()
+    starts = data.xipos[scene.bodies].copy()
     obstacles = np.concatenate([scene.object_geoms, scene.table_geoms])
+    touched = np.zeros(len(scene.objs), bool)
+
+    def watch():
+        touched[scene.geom_object[hand.contacts(data, scene.object_geoms)[2]]] = True
+
+    def outcome(success, reason, lift, opening, detail=""):
+        return Outcome(success, reason, lift, opening, detail, target, tuple(np.flatnonzero(touched).tolist()))
+
     approach = gripper2world[:3, 2]
     pre = gripper2world.copy()
     pre[:3, 3] -= p.approach_distance * approach
@@ -68,20 +89,25 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
         if i:
             hand.move_target(data, pre[:3, 3] + min(1.0, i / n) * p.approach_distance * approach)
             mujoco.mj_step(model, data)
+        watch()
         depth, mine, other = hand.deepest_contact(data, obstacles)
         if depth > p.collision_tolerance:
             name = lambda g: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
-            where = "table" if other in scene.table_geoms else "object"
-            detail = (f"{name(mine)} hits the {where} ({1000 * depth:.1f} mm) "
+            detail = (f"{name(mine)} hits the {scene.describe(other)} ({1000 * depth:.1f} mm) "
                       f"{1000 * p.approach_distance * (1 - min(1.0, i / n)):.0f} mm before the grasp pose")
-            return Outcome(False, "collision on approach", 0.0, hand.opening(data), detail)
+            return outcome(False, "collision on approach", 0.0, hand.opening(data), detail)
     hand.close(data)
-    scene.step(p.close_time)
+    for _ in range(scene.steps(p.close_time)):
+        mujoco.mj_step(model, data)
+        watch()
     closed = hand.opening(data)
     if scene.unstable():
-        return Outcome(False, "unstable", 0.0, closed, "simulation diverged while closing")
-    if closed < p.min_closed_opening or not all(hand.pads_touching(data, scene.object_geoms)):
-        return Outcome(False, "empty close", float(data.xipos[scene.body][2] - start[2]), closed)
+        return outcome(False, "unstable", 0.0, closed, "simulation diverged while closing")
+    pads = np.array([hand.pads_touching(data, scene.geoms_of(j)) for j in range(len(scene.objs))])
+    target = int(np.argmax(pads.sum(axis=1) + 0.5 * (np.arange(len(pads)) == target)))  # ties go to target
+    body, start = scene.bodies[target], starts[target]
+    if closed < p.min_closed_opening or not pads[target].all():
+        return outcome(False, "empty close", float(data.xipos[body][2] - start[2]), closed)
     top = data.mocap_pos[hand.mocap].copy()
     n = max(1, int(round(p.lift_height / p.lift_speed / p.timestep)))
     for i in range(1, n + 1):
@@ -89,11 +115,11 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float) -> Outcome:
         mujoco.mj_step(model, data)
     scene.step(p.hold_time)
     if scene.unstable():
-        return Outcome(False, "unstable", 0.0, hand.opening(data), "simulation diverged while lifting or holding")
-    lift = float(data.xipos[scene.body][2] - start[2])
-    held = all(hand.pads_touching(data, scene.object_geoms))
+        return outcome(False, "unstable", 0.0, hand.opening(data), "simulation diverged while lifting or holding")
+    lift = float(data.xipos[body][2] - start[2])
+    held = all(hand.pads_touching(data, scene.geoms_of(target)))
     ok = held and lift >= p.success_height
-    return Outcome(ok, None if ok else "slip", lift, hand.opening(data))
+    return outcome(ok, None if ok else "slip", lift, hand.opening(data))
 
 
 def detector_config(mode: str, config: "DetectorConfig | None" = None) -> DetectorConfig:
@@ -108,9 +134,7 @@ def place_and_sense(obj: ObjectAsset, seed, mode: str, config: DetectorConfig, p
     rng = np.random.default_rng(seed)
     scene = Scene(obj, config.gripper, params)
     object2world = scene.drop(random_placement(obj, rng))
-    lo, hi = obj.render.bounds
-    centre_world = object2world[:3, :3] @ (0.5 * (lo + hi)) + object2world[:3, 3]
-    camera2world = random_camera(centre_world, sensor, rng)
+    camera2world = random_camera(centre_world(obj, object2world), sensor, rng)
     cloud = sense(obj.render, object2world, TABLE_HALF, camera2world, mode, sensor, rng)
     return scene, object2world, camera2world, cloud, rng
 
