@@ -138,28 +138,87 @@ def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
     return n
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
-def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
-                  samples, xaxes, uaxes, vaxes, n_rot, widths,
-                  half_y, half_z, margin, depth, min_width, max_width, min_points,
-                  status, s_min, s_max, score, n_left, n_right, n_virtual):
-    """Close the fingers of every candidate (sample i, rotation j, nominal width k).
+N_BINS = 4096
 
-    For sample i the closing axis is ``xaxes[i]`` and the left pad touches ``samples[i]``.
-    Rotation j turns the pad footprint about x by ``2 pi j / n_rot`` from ``(uaxes, vaxes)``.
-    The points in the footprint with ``-margin <= s <= widths[k]`` (s along x from the sample)
-    are what the fingers close on: the left contact is the smallest s, the right the largest.
-    status: 0 grasp, 1 nothing between the fingers, 2 same contacts as a narrower width,
-    3 narrower than min_width, 4 wider than max_width, 5 too few contact points.
-    ``virtual`` (n,) uint8 marks points added by completion; ``n_virtual`` counts them among the
-    contact points of both pads.
-    """
-    m = samples.shape[0]
+
+@njit(cache=True, error_model="numpy")
+def _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r, keys,
+                   ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count):
+    """The points within ``r`` of the closing segment of sample ``p``, sorted by ``s`` (along x):
+    written to ``gs, ga, gb, gnx, gv``; returns how many, or -(needed) when the buffers are too small.
+
+    A counting sort on ``N_BINS`` bins along the segment, then an insertion sort that only moves
+    points within a bin (a few, 25 um wide): several times faster than ``np.argsort`` here."""
+    n_keys = _tube_cells(p, x, margin, w_max, r, origin, cell, dims, start, keys)
+    total = 0
+    for kc in range(n_keys):
+        total += start[keys[kc] + 1] - start[keys[kc]]
+    if total > ss.shape[0]:
+        return -total
+    r2 = r * r
+    inv = N_BINS / (w_max + margin)
+    count[:] = 0
+    n = 0
+    for kc in range(n_keys):
+        for t in range(start[keys[kc]], start[keys[kc] + 1]):
+            q = order[t]
+            dx = points[q, 0] - p[0]
+            dy = points[q, 1] - p[1]
+            dz = points[q, 2] - p[2]
+            s = dx * x[0] + dy * x[1] + dz * x[2]
+            if s < -margin or s > w_max:
+                continue
+            a = dx * u[0] + dy * u[1] + dz * u[2]
+            b = dx * v[0] + dy * v[1] + dz * v[2]
+            if a * a + b * b > r2:
+                continue
+            ss[n] = s
+            aa[n] = a
+            bb[n] = b
+            nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
+            vv[n] = virtual[q]
+            k = min(int((s + margin) * inv), N_BINS - 1)
+            bins[n] = k
+            count[k + 1] += 1
+            n += 1
+    for k in range(N_BINS):  # counting sort by bin, then insertion sort within the (few-point) bins
+        count[k + 1] += count[k]
+    for t in range(n):
+        d = count[bins[t]]
+        count[bins[t]] += 1
+        gs[d], ga[d], gb[d], gnx[d], gv[d] = ss[t], aa[t], bb[t], nx[t], vv[t]
+    for t in range(1, n):
+        s, a, b, c, w = gs[t], ga[t], gb[t], gnx[t], gv[t]
+        d = t - 1
+        while d >= 0 and gs[d] > s:
+            gs[d + 1], ga[d + 1], gb[d + 1], gnx[d + 1], gv[d + 1] = gs[d], ga[d], gb[d], gnx[d], gv[d]
+            d -= 1
+        gs[d + 1], ga[d + 1], gb[d + 1], gnx[d + 1], gv[d + 1] = s, a, b, c, w
+    return n
+
+
+@njit(cache=True)
+def _buffers(size):
+    """Per-point work arrays of :func:`_close_chunk` for ``size`` points."""
+    f = np.empty
+    return (f(size), f(size), f(size), f(size), f(size, np.int64), f(size), f(size), f(size), f(size),
+            f(size, np.int64), f(size, np.int64), f(size, np.int8), f(size), f(size))
+
+
+@njit(cache=True, error_model="numpy")
+def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start, order,
+                samples, xaxes, uaxes, vaxes, n_rot, widths,
+                half_y, half_z, margin, depth, min_width, max_width, min_points,
+                status, s_min, s_max, score, n_left, n_right, n_virtual):
+    """:func:`close_fingers` for samples ``lo_i`` to ``hi_i - 1``, on buffers it grows as needed."""
     k_count = widths.shape[0]
     w_max = widths[k_count - 1]
-    r2 = half_y * half_y + half_z * half_z
-    r = math.sqrt(r2)
-    for i in prange(m):
+    r = math.sqrt(half_y * half_y + half_z * half_z)
+    keys = np.empty(0, dtype=np.int64)
+    ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, mark, left_score, right_score = _buffers(0)
+    count = np.empty(N_BINS + 1, dtype=np.int64)
+    ends = np.empty(k_count, dtype=np.int64)
+    for i in range(lo_i, hi_i):
         p = samples[i]
         x = xaxes[i]
         u = uaxes[i]
@@ -169,52 +228,28 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                 for k in range(k_count):
                     status[i, j, k] = 1
             continue
-        keys = np.empty(_tube_cell_bound(p, x, margin, w_max, r, origin, cell, dims), dtype=np.int64)
-        n_keys = _tube_cells(p, x, margin, w_max, r, origin, cell, dims, start, keys)
-        total = 0
-        for kc in range(n_keys):
-            total += start[keys[kc] + 1] - start[keys[kc]]
-        ss = np.empty(total)
-        aa = np.empty(total)
-        bb = np.empty(total)
-        nx = np.empty(total)
-        vv = np.empty(total, dtype=np.int64)
-        n = 0
-        for kc in range(n_keys):
-            for t in range(start[keys[kc]], start[keys[kc] + 1]):
-                q = order[t]
-                dx = points[q, 0] - p[0]
-                dy = points[q, 1] - p[1]
-                dz = points[q, 2] - p[2]
-                s = dx * x[0] + dy * x[1] + dz * x[2]
-                if s < -margin or s > w_max:
-                    continue
-                a = dx * u[0] + dy * u[1] + dz * u[2]
-                b = dx * v[0] + dy * v[1] + dz * v[2]
-                if a * a + b * b > r2:
-                    continue
-                ss[n] = s
-                aa[n] = a
-                bb[n] = b
-                nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
-                vv[n] = virtual[q]
-                n += 1
-        srt = np.argsort(ss[:n])
-        gs, ga, gb, gnx, gv = ss[srt], aa[srt], bb[srt], nx[srt], vv[srt]  # by s, along the closing axis
-        ends = np.empty(k_count, dtype=np.int64)  # ends[k]: how many points have s <= widths[k]
+        bound = _tube_cell_bound(p, x, margin, w_max, r, origin, cell, dims)
+        if bound > keys.shape[0]:
+            keys = np.empty(2 * bound, dtype=np.int64)
+        n = _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r, keys,
+                           ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count)
+        if n < 0:  # grow the buffers and gather again
+            ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, mark, left_score, right_score = _buffers(-2 * n)
+            n = _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r,
+                               keys, ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count)
         e = 0
-        for k in range(k_count):
+        for k in range(k_count):  # ends[k]: how many points have s <= widths[k]
             while e < n and gs[e] <= widths[k]:
                 e += 1
             ends[k] = e
-        mark = np.empty(n, dtype=np.int8)  # per rotation: 0 not yet tested, 1 in the footprint, 2 not
+        left_score[:n] = -1.0  # point scores, computed when first needed
+        right_score[:n] = -1.0
         for j in range(n_rot):
             theta = 2.0 * math.pi * j / n_rot
             c = math.cos(theta)
             sn = math.sin(theta)
-            mark[:] = 0
-            # the left pad stops at the first point in the footprint ...
-            first = -1
+            mark[:n] = 0  # 0 not yet tested, 1 in the footprint, 2 not
+            first = -1  # the left pad stops at the first point in the footprint ...
             for t in range(n):
                 mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
                 if mark[t] == 1:
@@ -233,14 +268,15 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                 if mark[t] == 0:
                     mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
                 if mark[t] == 1:
-                    sum_l += point_score(gnx[t])  # left pad normal is +x
+                    if left_score[t] < 0.0:
+                        left_score[t] = point_score(gnx[t])  # left pad normal is +x
+                    sum_l += left_score[t]
                     virt_l += gv[t]
                     nl += 1
                 t += 1
             prev = -1e300
             for k in range(k_count):
-                # the right pad stops at the last footprint point within the nominal width
-                last = -1
+                last = -1  # the right pad stops at the last footprint point within the nominal width
                 t = ends[k] - 1
                 while t >= first:
                     if mark[t] == 0:
@@ -274,7 +310,9 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                     if mark[t] == 0:
                         mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
                     if mark[t] == 1:
-                        sum_r += point_score(-gnx[t])  # right pad normal is -x
+                        if right_score[t] < 0.0:
+                            right_score[t] = point_score(-gnx[t])  # right pad normal is -x
+                        sum_r += right_score[t]
                         virt += gv[t]
                         nr += 1
                     t -= 1
@@ -286,6 +324,30 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                     continue
                 status[i, j, k] = 0
                 score[i, j, k] = 0.5 * (sum_l / nl + sum_r / nr)
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
+                  samples, xaxes, uaxes, vaxes, n_rot, widths,
+                  half_y, half_z, margin, depth, min_width, max_width, min_points,
+                  status, s_min, s_max, score, n_left, n_right, n_virtual):
+    """Close the fingers of every candidate (sample i, rotation j, nominal width k).
+
+    For sample i the closing axis is ``xaxes[i]`` and the left pad touches ``samples[i]``.
+    Rotation j turns the pad footprint about x by ``2 pi j / n_rot`` from ``(uaxes, vaxes)``.
+    The points in the footprint with ``-margin <= s <= widths[k]`` (s along x from the sample)
+    are what the fingers close on: the left contact is the smallest s, the right the largest.
+    status: 0 grasp, 1 nothing between the fingers, 2 same contacts as a narrower width,
+    3 narrower than min_width, 4 wider than max_width, 5 too few contact points.
+    ``virtual`` (n,) uint8 marks points added by completion; ``n_virtual`` counts them among the
+    contact points of both pads.
+    """
+    m = samples.shape[0]
+    n_chunks = min(m, 256)  # each chunk of samples reuses its buffers
+    for chunk in prange(n_chunks):
+        _close_chunk(chunk * m // n_chunks, (chunk + 1) * m // n_chunks, points, normals, virtual, origin, cell, dims,
+                     start, order, samples, xaxes, uaxes, vaxes, n_rot, widths, half_y, half_z, margin, depth,
+                     min_width, max_width, min_points, status, s_min, s_max, score, n_left, n_right, n_virtual)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
