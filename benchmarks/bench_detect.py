@@ -71,11 +71,9 @@ def reference_ratio(points_camera, camera2world, config: DetectorConfig, subset:
     region = np.flatnonzero(scene.object_mask)
     chosen = region[sample_points(P[region], config.sampling.resolved_count(len(cloud), len(region)), "auto", rng)]
     S = P[chosen]
-    from scipy.spatial import cKDTree
-
-    x, u, v = candidate_frames(desired_normals(cKDTree(P), N, S, 0.5 * g.pad_width), scene.plane.normal, 12, rng)
-    widths = config.sampling.resolved_widths(g.max_opening)
     grid = build_grid(P, max(0.01, 0.5 * g.pad_width))
+    x, u, v = candidate_frames(desired_normals(grid, P, N, S, 0.5 * g.pad_width), scene.plane.normal, 12, rng)
+    widths = config.sampling.resolved_widths(g.max_opening)
     close_fingers(P, N, grid, S[:4], x[:4], u[:4], v[:4], widths, g, config.contacts, 12)  # compile
     t0 = time.perf_counter()
     status, lo, hi, score, _, _, _ = close_fingers(P, N, grid, S, x, u, v, widths, g, config.contacts, 12)

@@ -135,8 +135,6 @@ def test_gripper_presets_cap_the_width():
 
 
 def test_fast_path_agrees_with_reference():
-    from scipy.spatial import cKDTree
-
     from normalgrasp import reference
     from normalgrasp.contacts import candidates_from_contacts, close_fingers
     from normalgrasp.sampling import candidate_frames, desired_normals
@@ -148,9 +146,9 @@ def test_fast_path_agrees_with_reference():
     points = points + rng.normal(0, 0.0003, points.shape)  # no point exactly on a box face
     pick = rng.choice(np.flatnonzero(points[:, 2] > 0.02), 40, replace=False)
     samples = points[pick]
-    x, u, v = candidate_frames(desired_normals(cKDTree(points), normals, samples, 0.5 * g.pad_width), np.array([0, 0, 1.0]), 12, rng)
-    widths = config.sampling.resolved_widths(g.max_opening)
     grid = build_grid(points, 0.01)
+    x, u, v = candidate_frames(desired_normals(grid, points, normals, samples, 0.5 * g.pad_width), np.array([0, 0, 1.0]), 12, rng)
+    widths = config.sampling.resolved_widths(g.max_opening)
     status, lo, hi, score, _, _, _ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, config.contacts, 12)
     fast = candidates_from_contacts(status, lo, hi, score, samples, x, u, v, g, config.contacts, 12)
     table = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
@@ -244,3 +242,20 @@ def test_occlusion_check_rejects_the_thesis_grasp_that_relies_on_the_unseen_back
     # with the unseen back completed, the grasps close across the 6 cm depth
     completed = detect(points, camera2world=camera2world)
     assert len(completed) > 0 and abs(completed.widths[0] - 0.06) < 0.01
+
+
+def test_desired_normal_is_the_mean_normal_within_the_pad_radius():
+    from scipy.spatial import cKDTree
+
+    from normalgrasp.sampling import desired_normals
+
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-0.05, 0.05, (4000, 3))
+    normals = rng.normal(size=(4000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    samples = points[:200]
+    got = desired_normals(build_grid(points, 0.01), points, normals, samples, 0.012)
+    tree = cKDTree(points)
+    want = np.array([normals[idx].sum(axis=0) for idx in tree.query_ball_point(samples, 0.012)])
+    want /= np.linalg.norm(want, axis=1, keepdims=True)
+    assert np.allclose(got, want, atol=1e-9)

@@ -392,3 +392,31 @@ def count_in_boxes(points, origin, cell, dims, start, order, rotations, centres,
                             continue
                         total += 1
         counts[i] = total
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def sum_in_balls(points, values, origin, cell, dims, start, order, centres, radius, sums):
+    """``sums[i]`` = the sum of ``values`` (n, 3) over the points within ``radius`` of ``centres[i]``."""
+    r2 = radius * radius
+    for i in prange(centres.shape[0]):
+        c = centres[i]
+        lo0, hi0 = _cell_range(c[0] - radius, c[0] + radius, origin, cell, dims, 0)
+        lo1, hi1 = _cell_range(c[1] - radius, c[1] + radius, origin, cell, dims, 1)
+        lo2, hi2 = _cell_range(c[2] - radius, c[2] + radius, origin, cell, dims, 2)
+        sx = sy = sz = 0.0
+        if lo2 <= hi2:
+            for ci in range(lo0, hi0 + 1):
+                for cj in range(lo1, hi1 + 1):
+                    base = (ci * dims[1] + cj) * dims[2]
+                    for t in range(start[base + lo2], start[base + hi2 + 1]):
+                        q = order[t]
+                        dx = points[q, 0] - c[0]
+                        dy = points[q, 1] - c[1]
+                        dz = points[q, 2] - c[2]
+                        if dx * dx + dy * dy + dz * dz <= r2:
+                            sx += values[q, 0]
+                            sy += values[q, 1]
+                            sz += values[q, 2]
+        sums[i, 0] = sx
+        sums[i, 1] = sy
+        sums[i, 2] = sz

@@ -251,14 +251,12 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
         normals_world = np.ascontiguousarray(np.concatenate([normals_world, added_normals]))
     rep.stage("completion", n_seen, len(points_world), method=completion.method if single_view else "none", added=len(added))
 
-    from scipy.spatial import cKDTree
-
     region = np.flatnonzero(scene.object_mask)
     count = config.sampling.resolved_count(len(cloud), len(region))
     chosen = region[sample_points(points_world[region], count, config.sampling.method, rng)]
     samples_world = points_world[chosen]
-    tree = cKDTree(points_world)
-    mean_normals = desired_normals(tree, normals_world, samples_world, 0.5 * g.pad_width)
+    grid = build_grid(points_world, max(0.01, 0.5 * g.pad_width))
+    mean_normals = desired_normals(grid, points_world, normals_world, samples_world, 0.5 * g.pad_width)
     up = scene.plane.normal if scene.plane is not None else _unit(cloud.camera_position_world - samples_world.mean(axis=0))
     again = level_duplicates(samples_world, mean_normals, scene.plane, config.sampling.level_below)
     if len(again):
@@ -272,14 +270,13 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
               rotations=config.sampling.rotations,
               widths=[float(w) for w in widths])
 
-    grid = build_grid(points_world, max(0.01, 0.5 * g.pad_width))
     virtual = np.arange(len(points_world)) >= n_seen
     status, s_min, s_max, score, _, _, n_virtual = close_fingers(points_world, normals_world, grid, samples_world, x, u, v,
                                                                 widths, g, config.contacts, config.sampling.rotations, virtual)
     cands = candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, g, config.contacts,
                                      config.sampling.rotations, n_virtual)
-    codes, numbers = np.unique(status, return_counts=True)
-    rejected_by = {STATUS[int(c)]: int(n) for c, n in zip(codes, numbers) if c != 0}
+    numbers = np.bincount(status.ravel(), minlength=len(STATUS))
+    rejected_by = {STATUS[c]: int(n) for c, n in enumerate(numbers) if c != 0 and n}
     rep.stage("contacts", n_candidates, len(cands), rejected=rejected_by)
     if not len(cands):
         top = max(rejected_by, key=rejected_by.get)

@@ -187,13 +187,17 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
     return Scene(points, object_mask, object_ids, plane, roi_min, roi_max, index, table_points, counts)
 
 
-def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.random.Generator, subset: int = 20_000):
+def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.random.Generator, subset: int = 20_000,
+                 confidence: float = 0.999):
     """RANSAC plane ``(a, b, c, d)`` and inlier indices of ``points (n, 3)``.
 
     Hypotheses from point triplets drawn with ``rng`` are scored on a fixed random subset of at
-    most ``subset`` points, the best (first on ties) is refined by least squares on its inliers.
-    Written here instead of calling Open3D's ``segment_plane`` because that one runs in parallel
-    threads and, on clouds with equally good planes, can return a different plane from run to run.
+    most ``subset`` points in batches of 64, until ``iterations`` or until the best inlier
+    fraction w so far makes an all-inlier triplet likely (``1 - (1 - w^3)^tried >= confidence``,
+    the standard adaptive stop). The best (first on ties) is refined by least squares on its
+    inliers. Written here instead of calling Open3D's ``segment_plane`` because that one runs in
+    parallel threads and, on clouds with equally good planes, can return a different plane from
+    run to run.
     """
     n = len(points)
     test = points[rng.choice(n, size=min(n, subset), replace=False)] if n > subset else points
@@ -209,6 +213,10 @@ def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.r
     for start in range(0, len(normals), 64):
         h = test @ normals[start:start + 64].T + offsets[start:start + 64]
         counts[start:start + 64] = (np.abs(h) <= distance).sum(axis=0)
+        w = counts[:start + 64].max() / len(test)
+        tried = min(start + 64, len(normals))
+        if w >= 1 or (w > 0 and tried * np.log1p(-w ** 3) <= np.log1p(-confidence)):
+            break
     best = int(np.argmax(counts))
     normal, offset = normals[best], offsets[best]
     for _ in range(2):  # least-squares refinement on the inliers
@@ -216,8 +224,9 @@ def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.r
         if len(inliers) < 3:
             break
         centre = points[inliers].mean(axis=0)
-        _, _, vt = np.linalg.svd(points[inliers] - centre, full_matrices=False)
-        normal = vt[2] if vt[2] @ normal >= 0 else -vt[2]
+        d = points[inliers] - centre
+        _, vectors = np.linalg.eigh(d.T @ d)  # the normal: the direction of least spread
+        normal = vectors[:, 0] if vectors[:, 0] @ normal >= 0 else -vectors[:, 0]
         offset = -normal @ centre
     inliers = np.flatnonzero(np.abs(points @ normal + offset) <= distance)
     return np.array([*normal, offset]), inliers
@@ -235,8 +244,10 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
         return labels
     # cluster on a voxel grid a third of the cluster distance: DBSCAN cost falls with the voxel count
     voxel = params.cluster_distance / 3.0
-    keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
-    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    ijk = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    _, first, inverse = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True,
+                                  return_inverse=True)  # one int key per voxel: the rows' order, sorted fast
     inverse = inverse.ravel()
     centres = np.zeros((len(first), 3))
     np.add.at(centres, inverse, points)

@@ -117,16 +117,18 @@ def _voxel_sample(points: np.ndarray, count: int, rng: np.random.Generator) -> n
     return np.sort(first[keep])
 
 
-def desired_normals(tree, normals_world: np.ndarray, samples_world: np.ndarray, radius: float, k: int = 48) -> np.ndarray:
-    """Mean unit normal of the (up to ``k`` nearest) points within ``radius`` of each sample: the
-    surface a pad placed there would touch (thesis: "desired normal"). ``tree`` is a scipy cKDTree
-    of the points the normals belong to."""
-    _, idx = tree.query(samples_world, k=min(k, tree.n), distance_upper_bound=radius, workers=-1)
-    idx = idx.reshape(len(samples_world), -1)
-    valid = idx < tree.n
-    mean = np.einsum("nk,nkj->nj", valid, normals_world[np.where(valid, idx, 0)])
-    norm = np.linalg.norm(mean, axis=1, keepdims=True)
-    return mean / np.where(norm > 0, norm, 1.0)
+def desired_normals(grid, points_world: np.ndarray, normals_world: np.ndarray, samples_world: np.ndarray,
+                    radius: float) -> np.ndarray:
+    """Mean unit normal of the points within ``radius`` of each sample: the surface a pad placed
+    there would touch (thesis 3.3.3: "the average of the surface normals of the point cloud points
+    inside the fingers"). ``grid`` is a :class:`normalgrasp.spatial.Grid` of ``points_world``."""
+    from ._kernels import sum_in_balls
+
+    total = np.zeros((len(samples_world), 3))
+    sum_in_balls(*grid.in_cell_order(points_world, normals_world), *grid.arrays(),
+                 np.ascontiguousarray(samples_world, dtype=float), float(radius), total)
+    norm = np.linalg.norm(total, axis=1, keepdims=True)
+    return total / np.where(norm > 0, norm, 1.0)
 
 
 def level_duplicates(samples_world, desired_normals_world, plane, below: float) -> np.ndarray:

@@ -8,14 +8,15 @@ One module per stage, in the order data flows:
 * :mod:`.hand`      -- the parallel-jaw hand built from the detector's :class:`GripperGeometry` boxes;
 * :mod:`.planners`  -- grasps from ``normalgrasp.detect`` or the random baseline;
 * :mod:`.trial`     -- approach, close, lift 5 cm, hold 5 s (thesis section 4.2);
-* :mod:`.benchmark` -- objects x trials in worker processes, results.json and report.md.
+* :mod:`.benchmark` -- objects x trials in worker processes, results.json and report.md;
+* :mod:`.clutter`   -- clutter removal: piles of objects grasped one at a time, its own report.
 
 Needs the ``sim`` extra (``mujoco``, ``trimesh``); importing this package does not import them.
 """
 
 from .params import SimParams
 
-__all__ = ["SimParams", "run_benchmark", "run_trial"]
+__all__ = ["SimParams", "run_benchmark", "run_clutter", "run_trial"]
 
 
 def __getattr__(name):
@@ -23,6 +24,10 @@ def __getattr__(name):
         from .benchmark import run_benchmark
 
         return run_benchmark
+    if name == "run_clutter":
+        from .clutter import run_clutter
+
+        return run_clutter
     if name == "run_trial":
         from .trial import run_trial
 

@@ -1,7 +1,8 @@
 """``normalgrasp sim``: run the simulated grasp benchmark.
 
-    normalgrasp sim --objects DIR --trials 10 --mode partial|complete --seed N -o results/
+    normalgrasp sim --objects DIR --trials 10 --mode partial|complete|multiview --seed N -o results/
                     [--planner random] [--attempts k] [--workers 2] [--only NAME,...]
+    normalgrasp sim --mode clutter --scenes 10 --seed N -o results_clutter/
 """
 
 from __future__ import annotations
@@ -17,10 +18,11 @@ DEFAULT_OBJECTS = Path("..") / "shared" / "data" / "ycb"
 def add_arguments(parser) -> None:
     parser.add_argument("--objects", default=str(DEFAULT_OBJECTS),
                         help=f"folder of object folders with nontextured.ply and textured_vhacd.obj (default {DEFAULT_OBJECTS})")
-    parser.add_argument("--trials", type=int, default=10, help="random placements per object (default 10)")
-    parser.add_argument("--mode", choices=("partial", "complete", "multiview"), default="partial",
+    parser.add_argument("--trials", type=int, default=10, help="random placements per object, single-object modes (default 10)")
+    parser.add_argument("--mode", choices=("partial", "complete", "multiview", "clutter"), default="partial",
                         help="partial: one depth view; complete: the whole object surface; multiview: three views "
-                             "fused by a TSDF (default partial)")
+                             "fused by a TSDF; clutter: piles of objects cleared one grasp at a time (default partial)")
+    parser.add_argument("--scenes", type=int, default=10, help="clutter mode: number of piles (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="seed of placements, cameras and noise (default 0)")
     parser.add_argument("-o", "--output", default="results", help="output folder (default results/)")
     parser.add_argument("--planner", choices=("normalgrasp", "random"), default="normalgrasp",
@@ -47,17 +49,38 @@ def run(args) -> int:
 
     def progress(done, total, record):
         if live:
-            state = "ok" if record["success"] else record["reason"]
-            sys.stderr.write(f"\r\033[K[{done:>4}/{total}] {record['object']} trial {record['trial']}: {state}")
+            if args.mode == "clutter":
+                state = f"scene {record['scene']}: {len(record['cleared'])}/{len(record['present'])} cleared"
+            else:
+                state = f"{record['object']} trial {record['trial']}: {'ok' if record['success'] else record['reason']}"
+            sys.stderr.write(f"\r\033[K[{done:>4}/{total}] {state}")
             sys.stderr.flush()
             if done == total:
                 sys.stderr.write("\n")
 
     only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
+    if args.mode == "clutter":
+        return _clutter(args, objects, only, config, progress)
     results = run_benchmark(objects, args.trials, args.mode, args.seed, args.output, args.planner, args.workers,
                             args.attempts, only, config=config, progress=progress)
     if not quiet:
         s = results["summary"]
         print(f"{s['successes']}/{s['trials']} successful ({100 * s['rate']:.0f}%) in {results['meta']['seconds']:.0f} s "
               f"-> {Path(args.output) / 'report.md'}")
+    return 0
+
+
+def _clutter(args, objects, only, config, progress) -> int:
+    from ..errors import ConfigError
+    from .clutter import run_clutter
+
+    if args.attempts != 1:
+        raise ConfigError("--attempts is for the single-object modes; clutter mode executes the top grasp of every view")
+    results = run_clutter(objects, args.scenes, args.seed, args.output, args.planner, args.workers, only, config=config,
+                          progress=progress)
+    if not args.quiet:
+        s = results["summary"]
+        print(f"{s['cleared']}/{s['objects']} objects cleared ({100 * s['clearance_rate']:.0f}%), "
+              f"{s['successes']}/{s['attempts']} grasps successful ({100 * s['success_rate']:.0f}%) in "
+              f"{results['meta']['seconds']:.0f} s -> {Path(args.output) / 'report.md'}")
     return 0
