@@ -12,6 +12,10 @@ Execution of one grasp ``gripper2world`` with opening ``o``:
    both pads still touch it; otherwise the trial is a *slip* (this includes an object that turns
    in the grasp until its centre of mass is lower).
 
+With several objects (clutter, :mod:`.clutter`) "the object" is the grasp's target: the object
+the pads touch after closing (both pads, else one), or the intended one when they touch none;
+collisions on approach count with every object.
+
 When MuJoCo reports a diverging state (NaN or huge velocities; it then resets the data), the
 grasp fails as *unstable*: a failure of the simulation, reported apart from the four above.
 
