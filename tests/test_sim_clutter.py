@@ -106,7 +106,8 @@ def pile_assets():
 def test_pile_footprints_do_not_overlap_and_stack_when_there_is_no_room():
     objs = pile_assets()
     for area, stacked in ((0.3, False), (0.02, True)):
-        poses = pile_poses(objs, ClutterParams(area=area), np.random.default_rng(0))
+        poses, on_others = pile_poses(objs, ClutterParams(area=area), np.random.default_rng(0))
+        assert on_others.tolist() == [False] + [stacked] * (len(objs) - 1)
         verts = [np.asarray(o.render.vertices) @ T[:3, :3].T + T[:3, 3] for o, T in zip(objs, poses)]
         centres = np.array([0.5 * (v.min(axis=0) + v.max(axis=0)) for v in verts])
         radii = [np.max(np.linalg.norm(v[:, :2] - c[:2], axis=1)) for v, c in zip(verts, centres)]
@@ -126,7 +127,7 @@ def test_piles_are_deterministic_for_a_seed():
     assets = pile_assets()
 
     def pile(seed):
-        scene, rng, outside = make_pile(assets, np.random.SeedSequence([seed, 0]), GripperGeometry(), SimParams(),
+        scene, rng, _ = make_pile(assets, np.random.SeedSequence([seed, 0]), GripperGeometry(), SimParams(),
                                         ClutterParams())
         return [o.name for o in scene.objs], scene.objects2world(), rng.random()
 

@@ -75,10 +75,11 @@ class ClutterParams:
             raise ConfigError("clutter.clearance and extra_attempts must be >= 0, placement_tries and max_failures >= 1")
 
 
-def pile_poses(objs: list, clutter: ClutterParams, rng: np.random.Generator) -> np.ndarray:
-    """``objects2world (k, 4, 4)``: drop poses of ``objs`` in the centred square (see the module docstring)."""
+def pile_poses(objs: list, clutter: ClutterParams, rng: np.random.Generator) -> tuple:
+    """Drop poses of ``objs`` in the centred square (see the module docstring): ``objects2world
+    (k, 4, 4)`` and ``stacked (k,) bool``, True for the objects dropped on others for want of room."""
     half = 0.5 * clutter.area
-    placed, poses = [], []  # placed: (centre xy (2,), footprint radius, top z) of the objects so far, m
+    placed, poses, stacked = [], [], []  # placed: (centre xy (2,), footprint radius, top z) of the objects so far, m
     for obj in objs:
         object2world = random_placement(obj, rng)
         verts_world = transform_points(object2world, np.asarray(obj.render.vertices, dtype=float))
@@ -93,19 +94,23 @@ def pile_poses(objs: list, clutter: ClutterParams, rng: np.random.Generator) -> 
         object2world[2, 3] += max(below, default=0.0)
         placed.append((xy, radius, verts_world[:, 2].max() + max(below, default=0.0)))
         poses.append(object2world)
-    return np.array(poses)
+        stacked.append(bool(below))
+    return np.array(poses), np.array(stacked)
 
 
 def make_pile(assets: list, seed, gripper, params: SimParams, clutter: ClutterParams) -> tuple:
-    """A settled scene from ``seed`` (an int or a SeedSequence): ``(scene, rng, outside)``, with
-    ``outside`` the names of the objects removed because they settled outside the square or off
-    the table, and the generator left where the attempts take it up."""
+    """A settled scene from ``seed`` (an int or a SeedSequence): ``(scene, rng, placement)``, the
+    generator left where the attempts take it up; ``placement`` names the objects dropped on
+    others (``stacked``) and those removed because they settled outside the square or off the
+    table (``outside``)."""
     rng = np.random.default_rng(seed)
     k = min(int(rng.integers(clutter.objects[0], clutter.objects[1] + 1)), len(assets))
     objs = [assets[i] for i in rng.choice(len(assets), size=k, replace=False)]
     scene = Scene(objs, gripper, params)
-    scene.drop(pile_poses(objs, clutter, rng))
-    return scene, rng, remove_fallen(scene, clutter.area)
+    objects2world, stacked = pile_poses(objs, clutter, rng)
+    scene.drop(objects2world)
+    placement = {"stacked": [o.name for o, up in zip(objs, stacked) if up], "outside": remove_fallen(scene, clutter.area)}
+    return scene, rng, placement
 
 
 def remove_fallen(scene: Scene, area: float | None = None) -> list:
@@ -174,9 +179,10 @@ def clear_table(scene: Scene, rng: np.random.Generator, planner: str, config: De
         if len(grasps):
             outcome = attempt(scene, grasps.grasps2world[0], float(grasps.openings[0]))
             score = float(grasps.scores[0])
-            record.update(outcome.to_dict(), target=scene.objs[outcome.target].name, neighbour_hit=outcome.neighbour_hit,
-                          touched=[scene.objs[j].name for j in outcome.touched], score=None if np.isnan(score) else round(score, 4),
-                          band=grasps.bands[0], grasp2world=np.round(grasps.grasps2world[0], 6).tolist())
+            record.update(outcome.to_dict(), target=scene.objs[outcome.target].name,
+                          neighbour_hit=outcome.neighbour_hit, touched=[scene.objs[j].name for j in outcome.touched],
+                          score=None if np.isnan(score) else round(score, 4), band=grasps.bands[0],
+                          grasp2world=np.round(grasps.grasps2world[0], 6).tolist())
         record["lost"] = remove_fallen(scene)
         failures = 0 if record["success"] else failures + 1
         attempts.append(record)
@@ -190,12 +196,12 @@ def run_scene(assets: list, seed, planner: str = "normalgrasp", params: SimParam
     """One clutter scene from ``seed``: pile, attempts until it ends. Returns a JSON-ready dict."""
     t0 = time.perf_counter()
     config = config or DetectorConfig()
-    scene, rng, outside = make_pile(assets, seed, config.gripper, params, clutter)
+    scene, rng, placement = make_pile(assets, seed, config.gripper, params, clutter)
     present = np.flatnonzero(scene.present)
     objects2world = scene.objects2world()
     attempts, stop = clear_table(scene, rng, planner, config, sensor, clutter)
     return {
-        "objects": [o.name for o in scene.objs], "outside": outside, "present": [scene.objs[j].name for j in present],
+        "objects": [o.name for o in scene.objs], **placement, "present": [scene.objs[j].name for j in present],
         "objects2world": {scene.objs[j].name: np.round(objects2world[j], 6).tolist() for j in present},
         "cleared": [a["target"] for a in attempts if a["success"]], "lost": [n for a in attempts for n in a["lost"]],
         "attempts": attempts, "stop": stop, "seconds": round(time.perf_counter() - t0, 3),
@@ -226,8 +232,8 @@ def run_clutter(objects_dir, scenes: int = 10, seed: int = 0, out_dir="results_c
         return {"scene": s, **run_scene(assets, np.random.SeedSequence([seed, s]), planner, params, sensor, clutter, config)}
 
     def crashed(s, why):
-        return {"scene": s, "objects": [], "outside": [], "present": [], "cleared": [], "lost": [], "attempts": [],
-                "stop": "crash", "error": why}
+        return {"scene": s, "objects": [], "stacked": [], "outside": [], "present": [], "cleared": [], "lost": [],
+                "attempts": [], "stop": "crash", "error": why}
 
     t0 = time.perf_counter()
     records = _run_forked(list(range(scenes)), work, crashed, workers, progress)
@@ -288,7 +294,7 @@ def summarise_clutter(records: list) -> dict:
                                                   for a in attempts if a["neighbour_hit"]).most_common()),
         "failures": dict(Counter(a["reason"] for a in attempts if not a["success"]).most_common()),
         "no_grasp_reasons": dict(Counter(a["planner_reason"] for a in attempts if a["reason"] == "no grasp").most_common()),
-        "outside": sum(len(r["outside"]) for r in records), "lost": sum(len(r["lost"]) for r in records),
+        **{key: sum(len(r[key]) for r in records) for key in ("stacked", "outside", "lost")},
         "stops": dict(Counter(r.get("reason", r["stop"]) for r in records).most_common()),
         "planning_seconds_mean": float(np.mean(times)) if times else None,
         "planning_seconds_max": float(np.max(times)) if times else None,
@@ -310,6 +316,8 @@ def clutter_markdown(results: dict, images=()) -> str:
              "|---|---|---|---|---|---|---|---|"]
     for r in results["scenes"]:
         shown = ", ".join(f"**{o}**" if o in r["cleared"] else o for o in r["present"])
+        if r["stacked"]:
+            shown += f" (dropped on the pile: {', '.join(r['stacked'])})"
         if r["outside"]:
             shown += f" (not counted, settled outside: {', '.join(r['outside'])})"
         why = ", ".join(f"{k} {v}" for k, v in Counter(a["reason"] for a in r["attempts"] if not a["success"]).most_common())
@@ -322,8 +330,9 @@ def clutter_markdown(results: dict, images=()) -> str:
     by_outcome = ", ".join(f"{k} {v}" for k, v in s["neighbour_hits_by_outcome"].items()) or "none"
     lines += [f"| **total** | {s['objects']} objects | **{cleared}** | {s['attempts']} | **{success}** | {hits} | | |", "",
               (f"Clearance rate {cleared} of the objects present at the first attempt; grasp success {success} of the "
-               f"attempts; neighbour hits in {hits} ({by_outcome}). Not counted: {s['outside']} object(s) that settled "
-               f"outside the area. Pushed off the table during attempts: {s['lost']}.")]
+               f"attempts; neighbour hits in {hits} ({by_outcome}). Dropped on the pile for want of room: "
+               f"{s['stacked']} object(s). Not counted: {s['outside']} object(s) that settled outside the area. Pushed "
+               f"off the table during attempts: {s['lost']}.")]
     lines += ["", "## Failure reasons (attempts)", "", "| reason | attempts |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in s["failures"].items()]
     if s["no_grasp_reasons"]:
