@@ -69,7 +69,7 @@ def reference_ratio(points_camera, camera2world, config: DetectorConfig, subset:
     N = np.ascontiguousarray(estimate_normals(P, cloud.camera_position_world, config.normals))
     rng = np.random.default_rng(seed)
     region = np.flatnonzero(scene.object_mask)
-    chosen = region[sample_points(P[region], config.sampling.resolved_count(len(cloud), len(region)), "auto", rng)]
+    chosen = region[config.sampling.sample(P[region], rng)]
     S = P[chosen]
     grid = build_grid(P, max(0.01, 0.5 * g.pad_width))
     x, u, v = candidate_frames(desired_normals(grid, P, N, S, 0.5 * g.pad_width), scene.plane.normal, 12, rng)

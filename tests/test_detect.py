@@ -9,6 +9,7 @@ from normalgrasp import detect, scenes
 from normalgrasp.collision import above_plane, count_points_in_hand, hand_boxes
 from normalgrasp.config import DetectorConfig
 from normalgrasp.frames import grasps2world_from_axes
+from normalgrasp.io import make_cloud
 from normalgrasp.preprocess import Plane
 from normalgrasp.spatial import build_grid
 
@@ -259,3 +260,32 @@ def test_desired_normal_is_the_mean_normal_within_the_pad_radius():
     want = np.array([normals[idx].sum(axis=0) for idx in tree.query_ball_point(samples, 0.012)])
     want /= np.linalg.norm(want, axis=1, keepdims=True)
     assert np.allclose(got, want, atol=1e-9)
+
+
+def test_two_touching_boxes_are_split_and_each_gets_grasps_with_no_cross_collision():
+    import open3d as o3d
+
+    short = scenes.box_mesh((0.06, 0.06, 0.08), centre=(0.0, -0.03, 0.0))  # the two boxes touch along y = 0
+    tall = scenes.box_mesh((0.06, 0.06, 0.14), centre=(-0.02, 0.03, 0.0))
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at([0.55, -0.25, 0.5], [0, 0, 0.06])
+    points = scenes.render_depth([short, tall, table], camera2world, noise_at_1m=0.0015, rng=0)
+    config = DetectorConfig().replace(ranking={"per_object": True, "top_k": 5})
+    result = detect(points, camera2world=camera2world, config=config)
+    seg = next(s for s in result.report if s["stage"] == "segmentation")
+    assert seg["clusters"] == 1 and seg["objects"] == 2  # one DBSCAN cluster, cut along the concave crease
+    merged = detect(points, camera2world=camera2world, config=config.replace(segmentation={"split": False}))
+    assert set(merged.object_ids.tolist()) == {0}
+    centres = result.grasps2world[:, :3, 3]
+    on_tall = centres[:, 1] > 0
+    for obj in (0, 1):  # each object's grasps are on one box, and both boxes get grasps
+        assert np.sum(result.object_ids == obj) == 5
+        assert len(set(on_tall[result.object_ids == obj].tolist())) == 1
+    assert on_tall.any() and not on_tall.all()
+    world = make_cloud(points, camera2world=camera2world).points_world
+    for pose, width, opening in zip(result.grasps2world, result.widths, result.openings):
+        assert abs(width - 0.06) < 0.006  # across a box, never across both
+        c, h = hand_boxes(config.gripper, np.array([width]), np.array([opening]), config.collision)
+        local = (world - pose[:3, 3]) @ pose[:3, :3]
+        inside = sum(np.all(np.abs(local - c[0, b]) <= h[0, b], axis=1).sum() for b in range(3))
+        assert inside <= config.collision.max_points

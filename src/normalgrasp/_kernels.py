@@ -53,6 +53,41 @@ def _cell_range(lo, hi, origin, cell, dims, d):
     return max(a, 0), min(b, dims[d] - 1)
 
 
+@njit(cache=True, error_model="numpy")
+def poisson_disk_indices(points, origin, cell, dims, start, order, visit, radius):
+    """Greedy Poisson-disk samples: visiting rows of ``points (n, 3)`` in the order ``visit``,
+    keep each that lies farther than ``radius`` from every kept one. The kept rows are at least
+    ``radius`` apart and, the set being maximal, every point lies within ``radius`` of one. The
+    grid (cell >= radius) only speeds up the search."""
+    n = points.shape[0]
+    kept = np.zeros(n, dtype=np.bool_)
+    r2 = radius * radius
+    for v in range(visit.shape[0]):
+        q = visit[v]
+        ok = True
+        lo0, hi0 = _cell_range(points[q, 0] - radius, points[q, 0] + radius, origin, cell, dims, 0)
+        lo1, hi1 = _cell_range(points[q, 1] - radius, points[q, 1] + radius, origin, cell, dims, 1)
+        lo2, hi2 = _cell_range(points[q, 2] - radius, points[q, 2] + radius, origin, cell, dims, 2)
+        for ci in range(lo0, hi0 + 1):
+            for cj in range(lo1, hi1 + 1):
+                base = (ci * dims[1] + cj) * dims[2]
+                for t in range(start[base + lo2], start[base + hi2 + 1]):
+                    w = order[t]
+                    if kept[w]:
+                        dx = points[w, 0] - points[q, 0]
+                        dy = points[w, 1] - points[q, 1]
+                        dz = points[w, 2] - points[q, 2]
+                        if dx * dx + dy * dy + dz * dz <= r2:
+                            ok = False
+                            break
+                if not ok:
+                    break
+            if not ok:
+                break
+        kept[q] = ok
+    return np.flatnonzero(kept)
+
+
 @njit(cache=True, inline="always")
 def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
     """Is the centre of cell (ci, cj, ck) within sqrt(reach2) of the segment p + s x, s in [-margin, seg - margin]?"""

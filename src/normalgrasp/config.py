@@ -1,7 +1,7 @@
 """The detector configuration: one frozen dataclass per stage, nested in :class:`DetectorConfig`.
 
 Defaults are written once, in the stage modules' dataclasses. A TOML file has one table per
-stage (``[preprocess]``, ``[normals]``, ``[completion]``, ``[sampling]``, ``[contacts]``, ``[collision]``,
+stage (``[preprocess]``, ``[normals]``, ``[segmentation]``, ``[completion]``, ``[sampling]``, ``[contacts]``, ``[collision]``,
 ``[ranking]``) and an optional ``[gripper]`` table; unknown keys are refused by name.
 """
 
@@ -20,10 +20,12 @@ from .normals import NormalParams
 from .preprocess import PreprocessParams
 from .ranking import RankingParams
 from .sampling import SamplingParams
+from .segmentation import SegmentationParams
 
 STAGES = {
     "preprocess": PreprocessParams,
     "normals": NormalParams,
+    "segmentation": SegmentationParams,
     "completion": CompletionParams,
     "sampling": SamplingParams,
     "contacts": ContactParams,
@@ -39,6 +41,7 @@ class DetectorConfig:
     gripper: GripperGeometry = field(default_factory=GripperGeometry)
     preprocess: PreprocessParams = field(default_factory=PreprocessParams)
     normals: NormalParams = field(default_factory=NormalParams)
+    segmentation: SegmentationParams = field(default_factory=SegmentationParams)
     completion: CompletionParams = field(default_factory=CompletionParams)
     sampling: SamplingParams = field(default_factory=SamplingParams)
     contacts: ContactParams = field(default_factory=ContactParams)

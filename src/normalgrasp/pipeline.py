@@ -9,7 +9,13 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .collision import above_plane, count_points_in_hand, hand_boxes, occluded_fraction, within_cone
+from .collision import (
+    above_plane,
+    count_points_in_hand,
+    hand_boxes,
+    occluded_fraction,
+    within_cone,
+)
 from .completion import FreeSpace, complete
 from .config import DetectorConfig
 from .contacts import STATUS, candidates_from_contacts, close_fingers, close_one
@@ -19,7 +25,8 @@ from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals
 from .preprocess import preprocess
 from .ranking import band, select, select_per_object
-from .sampling import candidate_frames, desired_normals, level, level_duplicates, sample_points
+from .sampling import candidate_frames, desired_normals, level, level_duplicates
+from .segmentation import split_touching
 from .spatial import build_grid
 
 SCHEMA = "normalgrasp.grasps/1"
@@ -51,12 +58,12 @@ class GraspResult:
     scores: np.ndarray
     contacts_world: np.ndarray
     object_ids: np.ndarray
-    reason: "str | None"
+    reason: str | None
     report: list
     config: DetectorConfig
     source: str = "<array>"
-    plane: "list | None" = None
-    camera_position_world: "np.ndarray | None" = None
+    plane: list | None = None
+    camera_position_world: np.ndarray | None = None
     rejected: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
@@ -189,7 +196,7 @@ def check_scale(points_world: np.ndarray, source: str) -> None:
         raise InputError(f"{source}: the cloud spans only {extent * 1000:.2f} mm; check its units (normalgrasp works in metres)")
 
 
-def detect(points, normals=None, config: "DetectorConfig | None" = None, *, units: str = "m",
+def detect(points, normals=None, config: DetectorConfig | None = None, *, units: str = "m",
            camera2world=None, viewpoint_world=None, reachable=None, progress=None) -> GraspResult:
     """Detect parallel-jaw grasps on a point cloud.
 
@@ -240,10 +247,14 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     normals_world = np.ascontiguousarray(normals_world)
     rep.stage("normals", len(points_world), len(points_world), source=normals_source)
 
+    object_ids = split_touching(points_world, normals_world, scene.object_ids, scene.plane, config.segmentation)
+    rep.stage("segmentation", int((scene.object_ids >= 0).sum()), int(object_ids.max() + 1),
+              clusters=int(scene.object_ids.max() + 1), objects=int(object_ids.max() + 1))
+
     completion = config.completion
     single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
     free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, completion) if single_view else None
-    added, added_normals, added_ids = complete(points_world, normals_world, scene.object_ids, scene.plane,
+    added, added_normals, added_ids = complete(points_world, normals_world, object_ids, scene.plane,
                                                free_space, completion)
     n_seen = len(points_world)
     if len(added):
@@ -252,8 +263,7 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
     rep.stage("completion", n_seen, len(points_world), method=completion.method if single_view else "none", added=len(added))
 
     region = np.flatnonzero(scene.object_mask)
-    count = config.sampling.resolved_count(len(cloud), len(region))
-    chosen = region[sample_points(points_world[region], count, config.sampling.method, rng)]
+    chosen = region[config.sampling.sample(points_world[region], rng)]
     samples_world = points_world[chosen]
     grid = build_grid(points_world, max(0.01, 0.5 * g.pad_width))
     mean_normals = desired_normals(grid, points_world, normals_world, samples_world, 0.5 * g.pad_width)
@@ -311,11 +321,11 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
 
     if p.exhaustive:
         free_all, poses_all = evaluate(np.arange(len(cands)))
-        evaluate_fn = lambda idx: (free_all[idx], poses_all[idx])  # noqa: E731
+        evaluate_fn = lambda idx: (free_all[idx], poses_all[idx])
     else:
         evaluate_fn = evaluate
     if config.ranking.per_object:
-        groups = scene.object_ids[chosen[cands.sample]]
+        groups = object_ids[chosen[cands.sample]]
         kept, kept_poses, checked = select_per_object(cands.scores, evaluate_fn, config.ranking, groups)
     else:
         kept, kept_poses, checked = select(cands.scores, evaluate_fn, config.ranking)
@@ -348,7 +358,7 @@ def detect(points, normals=None, config: "DetectorConfig | None" = None, *, unit
                                          widths[best.width_index[r]], g, config.contacts)
         contacts_world[r] = [points_world[left].mean(axis=0), points_world[right].mean(axis=0)]
     return GraspResult(kept_poses, best.widths, best.openings, best.scores, contacts_world,
-                       np.maximum(scene.object_ids[chosen[best.sample]], 0), None, rep.stages, config,
+                       np.maximum(object_ids[chosen[best.sample]], 0), None, rep.stages, config,
                        cloud.source, plane, cloud.camera_position_world, result_rejected)
 
 

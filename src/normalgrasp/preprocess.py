@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .spatial import voxel_keys
 
 
 MIN_OBJECT_HEIGHT = 0.004  # m: below this even a clean sensor's table noise passes for an object
@@ -244,10 +245,7 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
         return labels
     # cluster on a voxel grid a third of the cluster distance: DBSCAN cost falls with the voxel count
     voxel = params.cluster_distance / 3.0
-    ijk = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
-    dims = ijk.max(axis=0) + 1
-    _, first, inverse = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True,
-                                  return_inverse=True)  # one int key per voxel: the rows' order, sorted fast
+    _, first, inverse = np.unique(voxel_keys(points, voxel), return_index=True, return_inverse=True)
     inverse = inverse.ravel()
     centres = np.zeros((len(first), 3))
     np.add.at(centres, inverse, points)

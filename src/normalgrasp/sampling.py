@@ -15,18 +15,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import perpendicular_basis
+from .spatial import build_grid, voxel_keys
 
-THESIS_SAMPLE_RATIO = 19_200 / 243_292  # samples per input point in the thesis's experiment
 METHODS = ("auto", "fps", "voxel")
 EXACT_FPS_BUDGET = 3e8  # points x samples above which 'auto' uses the voxel sampler
 
 
 @dataclass(frozen=True)
 class SamplingParams:
-    """samples : number of samples, or None for the thesis's ratio of the input point count
-    (capped by ``max_samples`` and by the points in R_m).
-    method : 'fps' (exact farthest-point), 'voxel' (one point per voxel of a grid sized to give
-    ``samples`` voxels), or 'auto' (exact while points x samples <= 3e8).
+    """samples : number of samples; None (default) samples R_m every ``spacing`` instead.
+    spacing : with ``samples = None``, Poisson-disk samples of R_m: no two closer than
+    ``spacing`` (m) and every point of R_m within ``spacing`` of one (as farthest-point sampling
+    stopped at that radius guarantees, at a fraction of its cost), at most ``max_samples``. The thesis instead sampled a
+    fixed ratio, 19,200 per 243,292 input points: on dense clouds nearly every object point.
+    method : how an explicit ``samples`` count is drawn: 'fps' (exact farthest-point), 'voxel'
+    (one point per voxel of a grid sized to give ``samples`` voxels), or 'auto' (exact while
+    points x samples <= 3e8).
     widths : nominal opening sweep in metres, or None for 0.02, 0.03, ... up to the gripper's
     maximum opening (thesis: 2 ... 10 cm).
     rotations : steps about the closing axis (thesis: 12 of 30 degrees).
@@ -35,6 +39,7 @@ class SamplingParams:
     surface of a low object would put the lower finger through the table (0 disables)."""
 
     samples: "int | None" = None
+    spacing: float = 0.002
     max_samples: int = 20_000
     method: str = "auto"
     widths: "tuple | None" = None
@@ -46,6 +51,8 @@ class SamplingParams:
 
         if self.samples is not None and self.samples < 1:
             raise ConfigError(f"sampling.samples must be >= 1, got {self.samples}")
+        if not self.spacing > 0:
+            raise ConfigError(f"sampling.spacing must be > 0 m, got {self.spacing}")
         if self.method not in METHODS:
             raise ConfigError(f"sampling.method must be one of {METHODS}, got {self.method!r}")
         if not 1 <= self.rotations <= 360:
@@ -63,9 +70,18 @@ class SamplingParams:
             widths = np.array([max_opening])
         return widths
 
-    def resolved_count(self, n_input: int, n_region: int) -> int:
-        n = self.samples if self.samples is not None else round(THESIS_SAMPLE_RATIO * n_input)
-        return int(max(1, min(n, self.max_samples if self.samples is None else n, n_region)))
+    def sample(self, points_world: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Sorted row indices of the samples among ``points_world (n, 3)`` (R_m's points)."""
+        if self.samples is not None:
+            return sample_points(points_world, self.samples, self.method, rng)
+        from ._kernels import poisson_disk_indices
+
+        grid = build_grid(points_world, self.spacing)
+        chosen = poisson_disk_indices(points_world, *grid.arrays()[:4], grid.order, rng.permutation(len(points_world)),
+                                      self.spacing)
+        if len(chosen) > self.max_samples:
+            chosen = np.sort(rng.choice(chosen, size=self.max_samples, replace=False))
+        return chosen
 
 
 def sample_points(points_world: np.ndarray, count: int, method: str, rng: np.random.Generator) -> np.ndarray:
@@ -90,31 +106,34 @@ def sample_points(points_world: np.ndarray, count: int, method: str, rng: np.ran
 
 
 def _voxel_sample(points: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-    origin = points.min(axis=0)
-    extent = float(np.max(points.max(axis=0) - origin)) + 1e-9
+    extent = float(np.max(points.max(axis=0) - points.min(axis=0))) + 1e-9
     lo, hi = 1e-6, extent  # voxel edge: hi gives one voxel, lo one per point
     best = None
     for _ in range(40):
         size = np.sqrt(lo * hi)
-        ijk = np.floor((points - origin) / size).astype(np.int64)
-        dims = ijk.max(axis=0) + 1
-        _, inverse = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_inverse=True)
-        occupied = int(inverse.max()) + 1
+        occupied = len(np.unique(voxel_keys(points, size)))
         if occupied >= count:
-            best, lo = (size, inverse.ravel(), occupied), size
+            best, lo = size, size
             if occupied <= 1.05 * count:
                 break
         else:
             hi = size
-    size, inverse, occupied = best
+    first = _voxel_representatives(points, best)
+    keep = rng.choice(len(first), size=count, replace=False) if len(first) > count else np.arange(len(first))
+    return np.sort(first[keep])
+
+
+def _voxel_representatives(points: np.ndarray, size: float) -> np.ndarray:
+    """Sorted row indices: in each occupied voxel of edge ``size``, the point nearest its centroid."""
+    _, inverse = np.unique(voxel_keys(points, size), return_inverse=True)
+    inverse = inverse.ravel()
+    occupied = int(inverse.max()) + 1
     centroids = np.zeros((occupied, 3))
     np.add.at(centroids, inverse, points)
     centroids /= np.bincount(inverse, minlength=occupied)[:, None]
     d = np.linalg.norm(points - centroids[inverse], axis=1)
     order = np.lexsort((d, inverse))  # by voxel, nearest to the centroid first
-    first = order[np.r_[0, np.flatnonzero(np.diff(inverse[order])) + 1]]
-    keep = rng.choice(len(first), size=count, replace=False) if len(first) > count else np.arange(len(first))
-    return np.sort(first[keep])
+    return np.sort(order[np.r_[0, np.flatnonzero(np.diff(inverse[order])) + 1]])
 
 
 def desired_normals(grid, points_world: np.ndarray, normals_world: np.ndarray, samples_world: np.ndarray,

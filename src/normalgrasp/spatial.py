@@ -47,3 +47,11 @@ def build_grid(points_world: np.ndarray, cell: float) -> Grid:
     start = np.zeros(len(counts) + 1, dtype=np.int64)
     np.cumsum(counts, out=start[1:])
     return Grid(origin.astype(float), float(cell), dims.astype(np.int64), start, order)
+
+
+def voxel_keys(points_world: np.ndarray, size: float) -> np.ndarray:
+    """One int64 key per point: its voxel of edge ``size`` (m) on a grid from the points' minimum.
+    Keys sort like the voxels' (i, j, k) rows."""
+    ijk = np.floor((points_world - points_world.min(axis=0)) / size).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    return (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
