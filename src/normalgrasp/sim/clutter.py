@@ -90,9 +90,10 @@ def pile_poses(objs: list, clutter: ClutterParams, rng: np.random.Generator) -> 
             below = [top for c, r, top in placed if np.linalg.norm(xy - c) < r + radius + clutter.clearance]
             if not below:
                 break
+        lift = max(below, default=0.0)  # the highest top below it when there was no room
         object2world[:2, 3] += xy - centre[:2]
-        object2world[2, 3] += max(below, default=0.0)
-        placed.append((xy, radius, verts_world[:, 2].max() + max(below, default=0.0)))
+        object2world[2, 3] += lift
+        placed.append((xy, radius, verts_world[:, 2].max() + lift))
         poses.append(object2world)
         stacked.append(bool(below))
     return np.array(poses), np.array(stacked)
