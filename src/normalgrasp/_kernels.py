@@ -100,15 +100,6 @@ def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
     return ex * ex + ey * ey + ez * ez <= reach2
 
 
-@njit(cache=True, inline="always")
-def _footprint(a, b, c, s, half_y, half_z):
-    """1 if footprint coordinates ``(a, b)`` turned by the angle of cosine c and sine s lie in the
-    pad's ``2 half_y x 2 half_z`` face, else 2."""
-    yy = a * c + b * s
-    zz = -a * s + b * c
-    return 1 if abs(yy) <= half_y and abs(zz) <= half_z else 2
-
-
 @njit(cache=True, error_model="numpy")
 def _tube_cell_bound(p, x, s_lo, s_hi, r, origin, cell, dims):
     """An upper bound on the cells :func:`_tube_cells` can return (those of the tube's box)."""
@@ -237,7 +228,7 @@ def _buffers(size):
     """Per-point work arrays of :func:`_close_chunk` for ``size`` points."""
     f = np.empty
     return (f(size), f(size), f(size), f(size), f(size, np.int64), f(size), f(size), f(size), f(size),
-            f(size, np.int64), f(size, np.int64), f(size, np.int8), f(size), f(size))
+            f(size, np.int64), f(size, np.int64), f(size, np.bool_), f(size), f(size))
 
 
 @njit(cache=True, error_model="numpy")
@@ -277,17 +268,20 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
             while e < n and gs[e] <= widths[k]:
                 e += 1
             ends[k] = e
-        left_score[:n] = -1.0  # point scores, computed when first needed
-        right_score[:n] = -1.0
+        for t in range(n):  # each point's score under either pad
+            left_score[t] = point_score(gnx[t])  # left pad normal is +x
+            right_score[t] = point_score(-gnx[t])  # right pad normal is -x
         for j in range(n_rot):
             theta = 2.0 * math.pi * j / n_rot
             c = math.cos(theta)
             sn = math.sin(theta)
-            mark[:n] = 0  # 0 not yet tested, 1 in the footprint, 2 not
+            for t in range(n):  # the footprint test of every point at once: branch-free, vectorised
+                yy = ga[t] * c + gb[t] * sn
+                zz = -ga[t] * sn + gb[t] * c
+                mark[t] = (abs(yy) <= half_y) & (abs(zz) <= half_z)
             first = -1  # the left pad stops at the first point in the footprint ...
             for t in range(n):
-                mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
-                if mark[t] == 1:
+                if mark[t]:
                     first = t
                     break
             if first < 0:
@@ -300,11 +294,7 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
             virt_l = 0
             t = first
             while t < n and gs[t] <= low + depth:  # ... and touches the footprint points within depth of it
-                if mark[t] == 0:
-                    mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
-                if mark[t] == 1:
-                    if left_score[t] < 0.0:
-                        left_score[t] = point_score(gnx[t])  # left pad normal is +x
+                if mark[t]:
                     sum_l += left_score[t]
                     virt_l += gv[t]
                     nl += 1
@@ -314,9 +304,7 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
                 last = -1  # the right pad stops at the last footprint point within the nominal width
                 t = ends[k] - 1
                 while t >= first:
-                    if mark[t] == 0:
-                        mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
-                    if mark[t] == 1:
+                    if mark[t]:
                         last = t
                         break
                     t -= 1
@@ -342,11 +330,7 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
                 virt = virt_l
                 t = last
                 while t >= 0 and gs[t] >= high - depth:
-                    if mark[t] == 0:
-                        mark[t] = _footprint(ga[t], gb[t], c, sn, half_y, half_z)
-                    if mark[t] == 1:
-                        if right_score[t] < 0.0:
-                            right_score[t] = point_score(-gnx[t])  # right pad normal is -x
+                    if mark[t]:
                         sum_r += right_score[t]
                         virt += gv[t]
                         nr += 1
