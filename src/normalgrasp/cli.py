@@ -50,7 +50,7 @@ def _add_detect(sub):
                    help="pinhole intrinsics in pixels, for depth images")
     p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates (default m)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
-    p.add_argument("--samples", type=int, default=None, help="number of sampled surface points (default: thesis ratio)")
+    p.add_argument("--samples", type=int, default=None, help="number of sampled surface points, by farthest-point sampling (default: one every 2 mm of the objects, [sampling] spacing)")
     p.add_argument("--approach-cone", type=float, nargs=4, metavar=("AX", "AY", "AZ", "DEG"), default=None,
                    help="keep grasps whose approach direction is within DEG degrees of (AX, AY, AZ), world frame")
     p.add_argument("--per-object", action="store_true", help="keep --top grasps for each object on the table")
