@@ -289,3 +289,18 @@ def test_two_touching_boxes_are_split_and_each_gets_grasps_with_no_cross_collisi
         local = (world - pose[:3, 3]) @ pose[:3, :3]
         inside = sum(np.all(np.abs(local - c[0, b]) <= h[0, b], axis=1).sum() for b in range(3))
         assert inside <= config.collision.max_points
+
+
+def test_default_sampling_keeps_samples_apart_and_covers_every_point():
+    from scipy.spatial import cKDTree
+
+    from normalgrasp.sampling import SamplingParams
+
+    points, _ = scenes.box_surface((0.05, 0.07, 0.10), 0.001)
+    params = SamplingParams()
+    chosen = params.sample(points, np.random.default_rng(0))
+    tree = cKDTree(points[chosen])
+    assert tree.query(points)[0].max() <= params.spacing  # every point within spacing of a sample
+    assert tree.query(points[chosen], k=2)[0][:, 1].min() > params.spacing  # no two samples closer
+    assert np.array_equal(chosen, params.sample(points, np.random.default_rng(0)))  # seeded
+    assert 0.05 * len(points) < len(chosen) < 0.5 * len(points)
