@@ -254,8 +254,8 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     completion = config.completion
     single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
     free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, completion) if single_view else None
-    added, added_normals, added_ids = complete(points_world, normals_world, object_ids, scene.plane,
-                                               free_space, completion)
+    added, added_normals, _ = complete(points_world, normals_world, object_ids, scene.plane,
+                                       free_space, completion)
     n_seen = len(points_world)
     if len(added):
         points_world = np.ascontiguousarray(np.concatenate([points_world, added]))

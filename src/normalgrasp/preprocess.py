@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .spatial import voxel_keys
+from .spatial import voxel_means
 
 
 MIN_OBJECT_HEIGHT = 0.004  # m: below this even a clean sensor's table noise passes for an object
@@ -245,12 +245,7 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
         return labels
     # cluster on a voxel grid a third of the cluster distance: DBSCAN cost falls with the voxel count
     voxel = params.cluster_distance / 3.0
-    _, first, inverse = np.unique(voxel_keys(points, voxel), return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
-    centres = np.zeros((len(first), 3))
-    np.add.at(centres, inverse, points)
-    sizes = np.bincount(inverse)
-    centres /= sizes[:, None]
+    inverse, _, centres = voxel_means(points, voxel)
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(centres))
     voxel_labels = np.asarray(pcd.cluster_dbscan(params.cluster_distance, 1))
     point_labels = voxel_labels[inverse]

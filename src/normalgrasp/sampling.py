@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import perpendicular_basis
-from .spatial import build_grid, voxel_keys
+from .spatial import build_grid, voxel_keys, voxel_means
 
 METHODS = ("auto", "fps", "voxel")
 EXACT_FPS_BUDGET = 3e8  # points x samples above which 'auto' uses the voxel sampler
@@ -77,8 +77,10 @@ class SamplingParams:
         from ._kernels import poisson_disk_indices
 
         grid = build_grid(points_world, self.spacing)
-        chosen = poisson_disk_indices(points_world, *grid.arrays()[:4], grid.order, rng.permutation(len(points_world)),
-                                      self.spacing)
+        origin, cell, dims, start, _ = grid.arrays()
+        # the kernel reads points_world as given, through the grid's order (not in cell order)
+        chosen = poisson_disk_indices(points_world, origin, cell, dims, start, grid.order,
+                                      rng.permutation(len(points_world)), self.spacing)
         if len(chosen) > self.max_samples:
             chosen = np.sort(rng.choice(chosen, size=self.max_samples, replace=False))
         return chosen
@@ -125,12 +127,7 @@ def _voxel_sample(points: np.ndarray, count: int, rng: np.random.Generator) -> n
 
 def _voxel_representatives(points: np.ndarray, size: float) -> np.ndarray:
     """Sorted row indices: in each occupied voxel of edge ``size``, the point nearest its centroid."""
-    _, inverse = np.unique(voxel_keys(points, size), return_inverse=True)
-    inverse = inverse.ravel()
-    occupied = int(inverse.max()) + 1
-    centroids = np.zeros((occupied, 3))
-    np.add.at(centroids, inverse, points)
-    centroids /= np.bincount(inverse, minlength=occupied)[:, None]
+    inverse, _, centroids = voxel_means(points, size)
     d = np.linalg.norm(points - centroids[inverse], axis=1)
     order = np.lexsort((d, inverse))  # by voxel, nearest to the centroid first
     return np.sort(order[np.r_[0, np.flatnonzero(np.diff(inverse[order])) + 1]])

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import perpendicular_basis
-from .spatial import voxel_keys
+from .spatial import voxel_means
 
 
 @dataclass(frozen=True)
@@ -72,21 +72,15 @@ def _parts(points: np.ndarray, normals: np.ndarray, plane, params: SegmentationP
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    _, inverse = np.unique(voxel_keys(points, params.voxel), return_inverse=True)
-    inverse = inverse.ravel()
-    n_vox = int(inverse.max()) + 1
+    whole = np.zeros(len(points), np.int64)  # the answer whenever the cluster does not split
+    inverse, size, centre, normal = voxel_means(points, params.voxel, normals)
+    n_vox = len(size)
     if n_vox < 2:
-        return np.zeros(len(points), np.int64)
-    size = np.bincount(inverse, minlength=n_vox)
-    centre = np.zeros((n_vox, 3))
-    normal = np.zeros((n_vox, 3))
-    np.add.at(centre, inverse, points)
-    np.add.at(normal, inverse, normals)
-    centre /= size[:, None]
+        return whole
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     pairs = cKDTree(centre).query_pairs(1.8 * params.voxel, output_type="ndarray")
     if len(pairs) == 0:
-        return np.zeros(len(points), np.int64)
+        return whole
     a, b = pairs[:, 0], pairs[:, 1]
     d = centre[a] - centre[b]
     convex = np.einsum("ij,ij->i", normal[a] - normal[b], d) >= 0
@@ -100,14 +94,14 @@ def _parts(points: np.ndarray, normals: np.ndarray, plane, params: SegmentationP
     graph = coo_matrix((np.ones(int(keep.sum())), (a[keep], b[keep])), shape=(n_vox, n_vox))
     n_parts, voxel_part = connected_components(graph, directed=False)
     if n_parts == 1:
-        return np.zeros(len(points), np.int64)
+        return whole
     part_points = np.bincount(voxel_part, weights=np.where(crease, 0, size), minlength=n_parts)
     base = np.full(n_parts, np.inf)
     np.minimum.at(base, voxel_part[inverse], plane.height(points))
     big = (part_points >= max(params.min_points, params.min_fraction * len(points))) & (base <= params.base_height)
     big_ids = np.flatnonzero(big)
     if len(big_ids) < 2:
-        return np.zeros(len(points), np.int64)
+        return whole
     # a big part whose footprint lies inside a bigger one's stays with it (a cavity's floor)
     e1, e2 = (w[0] for w in perpendicular_basis(plane.normal[None, :]))
     flat = np.stack([centre @ e1, centre @ e2], axis=1)
@@ -120,7 +114,7 @@ def _parts(points: np.ndarray, normals: np.ndarray, plane, params: SegmentationP
                 break
     big_ids = np.flatnonzero(big)
     if len(big_ids) < 2:
-        return np.zeros(len(points), np.int64)
+        return whole
     # every crease patch and small part joins the big part nearest to it
     owner = np.isin(voxel_part, big_ids) & ~crease
     _, nearest = cKDTree(centre[owner]).query(centre[~owner])

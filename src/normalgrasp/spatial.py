@@ -55,3 +55,18 @@ def voxel_keys(points_world: np.ndarray, size: float) -> np.ndarray:
     ijk = np.floor((points_world - points_world.min(axis=0)) / size).astype(np.int64)
     dims = ijk.max(axis=0) + 1
     return (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+
+
+def voxel_means(points_world: np.ndarray, size: float, *values: np.ndarray):
+    """Group ``points_world (n, 3)`` by voxel of edge ``size`` (m): returns ``inverse`` (n,), the
+    voxel of each point (voxels in key order), ``counts`` (v,), and the per-voxel mean of the
+    points and of each of ``values`` (n, k)."""
+    _, inverse = np.unique(voxel_keys(points_world, size), return_inverse=True)
+    inverse = inverse.ravel()
+    counts = np.bincount(inverse)
+    means = []
+    for array in (points_world, *values):
+        total = np.zeros((len(counts), array.shape[1]))
+        np.add.at(total, inverse, array)
+        means.append(total / counts[:, None])
+    return inverse, counts, *means
