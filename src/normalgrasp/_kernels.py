@@ -369,6 +369,63 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
                      min_width, max_width, min_points, status, s_min, s_max, score, n_left, n_right, n_virtual)
 
 
+@njit(cache=True, error_model="numpy")
+def _count_in_box(points, origin, cell, dims, start, order, R, c, h, budget):
+    """Points inside the box of centre ``c``, axes ``R``'s columns and half extents ``h``;
+    counting stops once past ``budget``. Each column of cells (fixed x and y cell) is walked
+    only over the z cells where it can meet the box: the z interval that keeps every box
+    coordinate within its half extent, widened by the column's half width."""
+    lo0, hi0 = 0, -1
+    lo1, hi1 = 0, -1
+    for d in range(2):
+        e = abs(R[d, 0]) * h[0] + abs(R[d, 1]) * h[1] + abs(R[d, 2]) * h[2]
+        lo, hi = _cell_range(c[d] - e, c[d] + e, origin, cell, dims, d)
+        if d == 0:
+            lo0, hi0 = lo, hi
+        else:
+            lo1, hi1 = lo, hi
+    total = 0
+    for ci in range(lo0, hi0 + 1):
+        xc = origin[0] + (ci + 0.5) * cell - c[0]
+        for cj in range(lo1, hi1 + 1):
+            yc = origin[1] + (cj + 0.5) * cell - c[1]
+            z_lo = -np.inf
+            z_hi = np.inf
+            for d in range(3):  # |R[0, d] x + R[1, d] y + R[2, d] z| <= h[d] over the column
+                a = R[0, d] * xc + R[1, d] * yc
+                reach = h[d] + 0.5 * cell * (abs(R[0, d]) + abs(R[1, d]))
+                r2 = R[2, d]
+                if abs(r2) < 1e-12:
+                    if abs(a) > reach:
+                        z_hi = -np.inf
+                    continue
+                t0 = (-reach - a) / r2
+                t1 = (reach - a) / r2
+                z_lo = max(z_lo, min(t0, t1))
+                z_hi = min(z_hi, max(t0, t1))
+            if z_lo > z_hi:
+                continue
+            lo2, hi2 = _cell_range(c[2] + z_lo, c[2] + z_hi, origin, cell, dims, 2)
+            if lo2 > hi2:
+                continue
+            base = (ci * dims[1] + cj) * dims[2]
+            for t in range(start[base + lo2], start[base + hi2 + 1]):
+                q = order[t]
+                dx = points[q, 0] - c[0]
+                dy = points[q, 1] - c[1]
+                dz = points[q, 2] - c[2]
+                if abs(dx * R[0, 0] + dy * R[1, 0] + dz * R[2, 0]) > h[0]:
+                    continue
+                if abs(dx * R[0, 1] + dy * R[1, 1] + dz * R[2, 1]) > h[1]:
+                    continue
+                if abs(dx * R[0, 2] + dy * R[1, 2] + dz * R[2, 2]) > h[2]:
+                    continue
+                total += 1
+                if total > budget:
+                    return total
+    return total
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def count_in_boxes(points, origin, cell, dims, start, order, rotations, centres, halves, limit, counts):
     """Count points inside oriented boxes, per candidate; stop counting past ``limit``.
@@ -378,38 +435,12 @@ def count_in_boxes(points, origin, cell, dims, start, order, rotations, centres,
     """
     n = rotations.shape[0]
     for i in prange(n):
-        R = rotations[i]
         total = 0
         for b in range(centres.shape[1]):
-            c = centres[i, b]
             h = halves[i, b]
-            if h[0] <= 0.0 or h[1] <= 0.0 or h[2] <= 0.0:
+            if h[0] <= 0.0 or h[1] <= 0.0 or h[2] <= 0.0 or total > limit:
                 continue
-            ranges = np.empty((3, 2), dtype=np.int64)
-            outside = False
-            for d in range(3):
-                e = abs(R[d, 0]) * h[0] + abs(R[d, 1]) * h[1] + abs(R[d, 2]) * h[2]
-                ranges[d, 0], ranges[d, 1] = _cell_range(c[d] - e, c[d] + e, origin, cell, dims, d)
-                outside = outside or ranges[d, 0] > ranges[d, 1]
-            if outside:  # the box misses the grid (and the z slice below would read past it)
-                continue
-            for ci in range(ranges[0, 0], ranges[0, 1] + 1):
-                if total > limit:
-                    break
-                for cj in range(ranges[1, 0], ranges[1, 1] + 1):
-                    base = (ci * dims[1] + cj) * dims[2]
-                    for t in range(start[base + ranges[2, 0]], start[base + ranges[2, 1] + 1]):
-                        q = order[t]
-                        dx = points[q, 0] - c[0]
-                        dy = points[q, 1] - c[1]
-                        dz = points[q, 2] - c[2]
-                        if abs(dx * R[0, 0] + dy * R[1, 0] + dz * R[2, 0]) > h[0]:
-                            continue
-                        if abs(dx * R[0, 1] + dy * R[1, 1] + dz * R[2, 1]) > h[1]:
-                            continue
-                        if abs(dx * R[0, 2] + dy * R[1, 2] + dz * R[2, 2]) > h[2]:
-                            continue
-                        total += 1
+            total += _count_in_box(points, origin, cell, dims, start, order, rotations[i], centres[i, b], h, limit - total)
         counts[i] = total
 
 
