@@ -126,22 +126,28 @@ class FreeSpace:
         axis = observed_world.mean(axis=0) - camera_world
         self.axis = axis / np.linalg.norm(axis)
         self.a, self.b = (v[0] for v in perpendicular_basis(self.axis[None, :]))
-        keys, ranges = self._bins(observed_world)
-        order = np.argsort(keys, kind="stable")
-        self.keys, first = np.unique(keys[order], return_index=True)
-        self.near = np.minimum.reduceat(ranges[order], first)  # where each bin's rays stop
+        i, j, ranges = self._bins(observed_world)
+        self.i0, self.j0 = int(i.min()), int(j.min())
+        self.shape = (int(i.max()) - self.i0 + 1, int(j.max()) - self.j0 + 1)
+        self.near = np.full(self.shape[0] * self.shape[1], np.inf)  # where each bin's rays stop
+        np.minimum.at(self.near, (i - self.i0) * self.shape[1] + (j - self.j0), ranges)
 
     def _bins(self, p):
-        d = p - self.camera
-        f = d @ self.axis
-        i = np.floor(np.arctan2(d @ self.a, f) / self.params.angular_bin).astype(np.int64)
-        j = np.floor(np.arctan2(d @ self.b, f) / self.params.angular_bin).astype(np.int64)
-        return (i + (1 << 20)) * (1 << 21) + (j + (1 << 20)), np.linalg.norm(d, axis=1)
+        """Each point's bin ``(i, j)`` and range from the camera, m."""
+        from ._kernels import view_bins
+
+        p = np.ascontiguousarray(p, dtype=float)
+        i, j, ranges = np.empty(len(p), np.int64), np.empty(len(p), np.int64), np.empty(len(p))
+        view_bins(p, np.asarray(self.camera, dtype=float), self.axis, self.a, self.b, self.params.angular_bin, i, j, ranges)
+        return i, j, ranges
 
     def _lookup(self, points_world):
-        keys, ranges = self._bins(points_world)
-        pos = np.minimum(np.searchsorted(self.keys, keys), len(self.keys) - 1)
-        return self.keys[pos] == keys, self.near[pos], ranges
+        i, j, ranges = self._bins(points_world)
+        i, j = i - self.i0, j - self.j0
+        inside = (i >= 0) & (i < self.shape[0]) & (j >= 0) & (j < self.shape[1])
+        near = np.full(len(ranges), np.inf)
+        near[inside] = self.near[i[inside] * self.shape[1] + j[inside]]
+        return np.isfinite(near), near, ranges
 
     def __call__(self, points_world) -> np.ndarray:
         """True where the camera did not see past the point (hidden, or on a surface)."""

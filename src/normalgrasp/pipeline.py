@@ -27,7 +27,7 @@ from .preprocess import preprocess
 from .ranking import band, select, select_per_object
 from .sampling import candidate_frames, desired_normals, level, level_duplicates
 from .segmentation import split_touching
-from .spatial import build_grid
+from .spatial import build_grid, thinned
 
 SCHEMA = "normalgrasp.grasps/1"
 MIN_POINTS = 10
@@ -189,7 +189,8 @@ def as_cloud(points, normals=None, units="m", camera2world=None, viewpoint_world
 def check_scale(points_world: np.ndarray, source: str) -> None:
     if len(points_world) < MIN_POINTS:
         raise InputError(f"{source}: {len(points_world)} valid points, at least {MIN_POINTS} are needed")
-    extent = float(np.max(np.percentile(points_world, 98, axis=0) - np.percentile(points_world, 2, axis=0)))
+    sample = thinned(points_world)
+    extent = float(np.max(np.percentile(sample, 98, axis=0) - np.percentile(sample, 2, axis=0)))
     if extent > MAX_EXTENT_M:
         raise InputError(f"{source}: the cloud spans {extent:.0f} m; is it in millimetres? pass --units mm (units='mm')")
     if extent < MIN_EXTENT_M:

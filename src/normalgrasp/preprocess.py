@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .spatial import voxel_means
+from .spatial import thinned, voxel_means
 
 
 MIN_OBJECT_HEIGHT = 0.004  # m: below this even a clean sensor's table noise passes for an object
@@ -154,7 +154,7 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         height = plane.height(points)
         level = params.object_height
         if level is None:
-            inlier_height = _thinned(height[np.abs(height) <= params.plane_distance])
+            inlier_height = thinned(height[np.abs(height) <= params.plane_distance])
             sigma = 1.4826 * np.median(np.abs(inlier_height - np.median(inlier_height)))
             level = float(np.clip(4.0 * sigma, MIN_OBJECT_HEIGHT, params.plane_distance))
         counts["object_height"] = round(level, 6)
@@ -251,7 +251,7 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
     point_labels = voxel_labels[inverse]
 
     e1, e2 = _plane_basis(plane.normal)
-    table_uv = _thinned(np.stack([table_points @ e1, table_points @ e2], axis=1))
+    table_uv = thinned(np.stack([table_points @ e1, table_points @ e2], axis=1))
     lo, hi = np.percentile(table_uv, 1, axis=0), np.percentile(table_uv, 99, axis=0)
     height = plane.height(points)
     next_id = 0
@@ -272,11 +272,6 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
         labels[members] = next_id
         next_id += 1
     return labels
-
-
-def _thinned(values: np.ndarray, at_most: int = 50_000) -> np.ndarray:
-    """Every k-th row, at most ``at_most``: enough for a median or a percentile, and faster."""
-    return values[:: max(1, -(-len(values) // at_most))]
 
 
 def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

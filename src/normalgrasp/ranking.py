@@ -53,6 +53,18 @@ def score_order(scores: np.ndarray) -> np.ndarray:
     return np.argsort(-scores, kind="stable")
 
 
+def best_first(scores: np.ndarray, count: int) -> np.ndarray:
+    """The first ``count`` indices of :func:`score_order` (all of them when there are fewer),
+    found by a partition and a sort of the best only: ranking rarely looks past the first few
+    thousand of a few hundred thousand candidates."""
+    if count >= len(scores):
+        return score_order(scores)
+    negated = -scores
+    kth = np.partition(negated, count - 1)[count - 1]
+    top = np.flatnonzero(negated <= kth)  # ascending indices: ties at the cut stay in input order
+    return top[score_order(scores[top])][:count]
+
+
 def duplicates_of(grasps2world: np.ndarray, kept2world: np.ndarray, params: RankingParams) -> np.ndarray:
     """``(n,)`` True where a pose is within the dedupe tolerances of any of ``kept2world (k, 4, 4)``."""
     if len(kept2world) == 0 or len(grasps2world) == 0:
@@ -87,14 +99,20 @@ def select(scores: np.ndarray, evaluate, params: RankingParams):
     Returns ``(kept, kept_poses, checked)``: the kept indices in rank order, their poses, and the
     indices that were evaluated (lazy checking stops once ``top_k`` are kept).
     """
-    order = score_order(scores)
-    order = order[scores[order] >= params.min_score]
+    order = np.zeros(0, dtype=np.int64)  # the best candidates in rank order, extended as needed
+    complete = False  # order holds every candidate at or above min_score
     kept: list[int] = []
     kept_poses = np.zeros((0, 4, 4))
     checked = []
     pos, batch = 0, 256
-    while len(kept) < params.top_k and pos < len(order):
+    while len(kept) < params.top_k:
+        if pos + batch > len(order) and not complete:
+            order = best_first(scores, max(4 * len(order), pos + batch, 4096))
+            complete = len(order) == len(scores) or scores[order[-1]] < params.min_score
+            order = order[scores[order] >= params.min_score]
         idx = order[pos:pos + batch]
+        if not len(idx):
+            break
         pos += len(idx)
         batch = min(batch * 2, 1 << 16)
         free, poses = evaluate(idx)

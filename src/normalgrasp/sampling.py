@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import perpendicular_basis
-from .spatial import build_grid, voxel_keys, voxel_means
+from .spatial import build_grid, voxel_index, voxel_means
 
 METHODS = ("auto", "fps", "voxel")
 EXACT_FPS_BUDGET = 3e8  # points x samples above which 'auto' uses the voxel sampler
@@ -113,7 +113,7 @@ def _voxel_sample(points: np.ndarray, count: int, rng: np.random.Generator) -> n
     best = None
     for _ in range(40):
         size = np.sqrt(lo * hi)
-        occupied = len(np.unique(voxel_keys(points, size)))
+        occupied = voxel_index(points, size)[1]
         if occupied >= count:
             best, lo = size, size
             if occupied <= 1.05 * count:

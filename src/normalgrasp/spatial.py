@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 MAX_CELLS = 4_000_000
+DENSE_KEYS = 16_000_000  # voxel_index uses a table of the keys below this
 
 
 @dataclass(frozen=True)
@@ -61,12 +62,29 @@ def voxel_means(points_world: np.ndarray, size: float, *values: np.ndarray):
     """Group ``points_world (n, 3)`` by voxel of edge ``size`` (m): returns ``inverse`` (n,), the
     voxel of each point (voxels in key order), ``counts`` (v,), and the per-voxel mean of the
     points and of each of ``values`` (n, k)."""
-    _, inverse = np.unique(voxel_keys(points_world, size), return_inverse=True)
-    inverse = inverse.ravel()
+    inverse, _ = voxel_index(points_world, size)
     counts = np.bincount(inverse)
     means = []
     for array in (points_world, *values):
-        total = np.zeros((len(counts), array.shape[1]))
-        np.add.at(total, inverse, array)
+        total = np.stack([np.bincount(inverse, array[:, d], len(counts)) for d in range(array.shape[1])], axis=1)
         means.append(total / counts[:, None])
     return inverse, counts, *means
+
+
+def voxel_index(points_world: np.ndarray, size: float):
+    """``(inverse, v)``: the voxel of each point, numbered 0 to v - 1 in key order (as
+    ``np.unique(voxel_keys(...), return_inverse=True)`` numbers them), and the voxel count.
+    A table of the key range when it is small (linear time), else a sort."""
+    keys = voxel_keys(points_world, size)
+    if len(keys) and keys.max() < DENSE_KEYS:
+        occupied = np.zeros(int(keys.max()) + 1, dtype=bool)
+        occupied[keys] = True
+        rank = np.cumsum(occupied) - 1
+        return rank[keys], int(rank[-1]) + 1
+    unique, inverse = np.unique(keys, return_inverse=True)
+    return inverse.ravel(), len(unique)
+
+
+def thinned(values: np.ndarray, at_most: int = 50_000) -> np.ndarray:
+    """Every k-th row, at most ``at_most``: enough for a median or a percentile, and faster."""
+    return values[:: max(1, -(-len(values) // at_most))]
