@@ -131,13 +131,15 @@ def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, wid
 def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, gripper, params: ContactParams,
                              rotations: int, n_virtual=None) -> Candidates:
     """Poses of the candidates with status 0, centred between their contacts."""
-    i, j, k = np.nonzero(status == 0)
-    lo, hi = s_min[i, j, k], s_max[i, j, k]
+    flat = np.flatnonzero(status.ravel() == 0)  # one flat index: cheaper than three
+    lo, hi = s_min.ravel()[flat], s_max.ravel()[flat]
+    i, jk = np.divmod(flat, status.shape[1] * status.shape[2])
+    j, k = np.divmod(jk, status.shape[2])
     widths = hi - lo
-    guessed = np.zeros(len(i), bool) if n_virtual is None else n_virtual[i, j, k] > 0
+    guessed = np.zeros(len(flat), bool) if n_virtual is None else n_virtual.ravel()[flat] > 0
     clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
     openings = np.minimum(widths + 2 * clearance, gripper.max_opening)
-    return Candidates(widths, openings, score[i, j, k], guessed, 0.5 * (lo + hi), i, j, k,
+    return Candidates(widths, openings, score.ravel()[flat], guessed, 0.5 * (lo + hi), i, j, k,
                       frames=(samples_world, x, u, v, rotations))
 
 

@@ -196,9 +196,9 @@ def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.r
     most ``subset`` points in batches of 64, until ``iterations`` or until the best inlier
     fraction w so far makes an all-inlier triplet likely (``1 - (1 - w^3)^tried >= confidence``,
     the standard adaptive stop). The best (first on ties) is refined by least squares on its
-    inliers. Written here instead of calling Open3D's ``segment_plane`` because that one runs in
-    parallel threads and, on clouds with equally good planes, can return a different plane from
-    run to run.
+    inliers (at most 50k of them, evenly thinned). Written here instead of calling Open3D's
+    ``segment_plane`` because that one runs in parallel threads and, on clouds with equally good
+    planes, can return a different plane from run to run.
     """
     n = len(points)
     test = points[rng.choice(n, size=min(n, subset), replace=False)] if n > subset else points
@@ -220,12 +220,13 @@ def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.r
             break
     best = int(np.argmax(counts))
     normal, offset = normals[best], offsets[best]
-    for _ in range(2):  # least-squares refinement on the inliers
+    for _ in range(2):  # least-squares refinement on the inliers (at most 50k of them: as good a fit)
         inliers = np.flatnonzero(np.abs(points @ normal + offset) <= distance)
         if len(inliers) < 3:
             break
-        centre = points[inliers].mean(axis=0)
-        d = points[inliers] - centre
+        fit = points[thinned(inliers)]
+        centre = fit.mean(axis=0)
+        d = fit - centre
         _, vectors = np.linalg.eigh(d.T @ d)  # the normal: the direction of least spread
         normal = vectors[:, 0] if vectors[:, 0] @ normal >= 0 else -vectors[:, 0]
         offset = -normal @ centre

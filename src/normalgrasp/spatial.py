@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 MAX_CELLS = 4_000_000
-DENSE_KEYS = 16_000_000  # voxel_index uses a table of the keys below this
 
 
 @dataclass(frozen=True)
@@ -74,9 +73,9 @@ def voxel_means(points_world: np.ndarray, size: float, *values: np.ndarray):
 def voxel_index(points_world: np.ndarray, size: float):
     """``(inverse, v)``: the voxel of each point, numbered 0 to v - 1 in key order (as
     ``np.unique(voxel_keys(...), return_inverse=True)`` numbers them), and the voxel count.
-    A table of the key range when it is small (linear time), else a sort."""
+    A table of the key range when it is at most 8 keys a point (linear time), else a sort."""
     keys = voxel_keys(points_world, size)
-    if len(keys) and keys.max() < DENSE_KEYS:
+    if len(keys) and keys.max() < 8 * len(keys) + 4096:
         occupied = np.zeros(int(keys.max()) + 1, dtype=bool)
         occupied[keys] = True
         rank = np.cumsum(occupied) - 1
