@@ -214,6 +214,8 @@ def _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, sta
         count[bins[t]] += 1
         gs[d], ga[d], gb[d], gnx[d], gv[d] = ss[t], aa[t], bb[t], nx[t], vv[t]
     for t in range(1, n):
+        if gs[t - 1] <= gs[t]:  # in order already: the common case
+            continue
         s, a, b, c, w = gs[t], ga[t], gb[t], gnx[t], gv[t]
         d = t - 1
         while d >= 0 and gs[d] > s:
@@ -223,12 +225,43 @@ def _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, sta
     return n
 
 
+@njit(cache=True, inline="always")
+def _marked_sums(mark, w, gv, a, e):
+    """Sum of ``w``, count and sum of ``gv`` over rows ``a:e`` with ``mark`` (0/1 floats),
+    branch-free with four accumulators (no mispredicted branches, no serial add chain)."""
+    s0 = s1 = s2 = s3 = 0.0
+    c0 = c1 = c2 = c3 = 0.0
+    v0 = v1 = v2 = v3 = 0.0
+    t = a
+    while t + 4 <= e:
+        m0, m1, m2, m3 = mark[t], mark[t + 1], mark[t + 2], mark[t + 3]
+        s0 += w[t] * m0
+        s1 += w[t + 1] * m1
+        s2 += w[t + 2] * m2
+        s3 += w[t + 3] * m3
+        c0 += m0
+        c1 += m1
+        c2 += m2
+        c3 += m3
+        v0 += gv[t] * m0
+        v1 += gv[t + 1] * m1
+        v2 += gv[t + 2] * m2
+        v3 += gv[t + 3] * m3
+        t += 4
+    while t < e:
+        s0 += w[t] * mark[t]
+        c0 += mark[t]
+        v0 += gv[t] * mark[t]
+        t += 1
+    return (s0 + s1) + (s2 + s3), int((c0 + c1) + (c2 + c3)), int((v0 + v1) + (v2 + v3))
+
+
 @njit(cache=True)
 def _buffers(size):
     """Per-point work arrays of :func:`_close_chunk` for ``size`` points."""
     f = np.empty
     return (f(size), f(size), f(size), f(size), f(size, np.int64), f(size), f(size), f(size), f(size),
-            f(size, np.int64), f(size, np.int64), f(size, np.bool_), f(size), f(size))
+            f(size, np.int64), f(size, np.int64), f(size), f(size), f(size))
 
 
 @njit(cache=True, error_model="numpy")
@@ -244,6 +277,12 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
     ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, mark, left_score, right_score = _buffers(0)
     count = np.empty(N_BINS + 1, dtype=np.int64)
     ends = np.empty(k_count, dtype=np.int64)
+    # a footprint turned half a turn covers the same points, and a square one a quarter turn too
+    n_distinct = n_rot
+    if n_rot % 4 == 0 and half_y == half_z:
+        n_distinct = n_rot // 4
+    elif n_rot % 2 == 0:
+        n_distinct = n_rot // 2
     for i in range(lo_i, hi_i):
         p = samples[i]
         x = xaxes[i]
@@ -271,17 +310,17 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
         for t in range(n):  # each point's score under either pad
             left_score[t] = point_score(gnx[t])  # left pad normal is +x
             right_score[t] = point_score(-gnx[t])  # right pad normal is -x
-        for j in range(n_rot):
+        for j in range(n_distinct):
             theta = 2.0 * math.pi * j / n_rot
             c = math.cos(theta)
             sn = math.sin(theta)
             for t in range(n):  # the footprint test of every point at once: branch-free, vectorised
                 yy = ga[t] * c + gb[t] * sn
                 zz = -ga[t] * sn + gb[t] * c
-                mark[t] = (abs(yy) <= half_y) & (abs(zz) <= half_z)
+                mark[t] = 1.0 if (abs(yy) <= half_y) & (abs(zz) <= half_z) else 0.0
             first = -1  # the left pad stops at the first point in the footprint ...
             for t in range(n):
-                if mark[t]:
+                if mark[t] != 0.0:
                     first = t
                     break
             if first < 0:
@@ -289,22 +328,16 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
                     status[i, j, k] = 1
                 continue
             low = gs[first]
-            nl = 0
-            sum_l = 0.0
-            virt_l = 0
-            t = first
-            while t < n and gs[t] <= low + depth:  # ... and touches the footprint points within depth of it
-                if mark[t]:
-                    sum_l += left_score[t]
-                    virt_l += gv[t]
-                    nl += 1
-                t += 1
+            e = first  # ... and touches the footprint points within depth of it
+            while e < n and gs[e] <= low + depth:
+                e += 1
+            sum_l, nl, virt_l = _marked_sums(mark, left_score, gv, first, e)
             prev = -1e300
             for k in range(k_count):
                 last = -1  # the right pad stops at the last footprint point within the nominal width
                 t = ends[k] - 1
                 while t >= first:
-                    if mark[t]:
+                    if mark[t] != 0.0:
                         last = t
                         break
                     t -= 1
@@ -325,16 +358,12 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
                 if width > max_width:
                     status[i, j, k] = 4
                     continue
-                sum_r = 0.0
-                nr = 0
-                virt = virt_l
-                t = last
-                while t >= 0 and gs[t] >= high - depth:
-                    if mark[t]:
-                        sum_r += right_score[t]
-                        virt += gv[t]
-                        nr += 1
-                    t -= 1
+                high_floor = high - depth
+                b = last
+                while b > 0 and gs[b - 1] >= high_floor:
+                    b -= 1
+                sum_r, nr, virt = _marked_sums(mark, right_score, gv, b, last + 1)
+                virt += virt_l
                 n_left[i, j, k] = nl
                 n_right[i, j, k] = nr
                 n_virtual[i, j, k] = virt
@@ -343,6 +372,16 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
                     continue
                 status[i, j, k] = 0
                 score[i, j, k] = 0.5 * (sum_l / nl + sum_r / nr)
+        for j in range(n_distinct, n_rot):  # the footprint of rotation j is that of j mod n_distinct
+            jd = j % n_distinct
+            for k in range(k_count):
+                status[i, j, k] = status[i, jd, k]
+                s_min[i, j, k] = s_min[i, jd, k]
+                s_max[i, j, k] = s_max[i, jd, k]
+                score[i, j, k] = score[i, jd, k]
+                n_left[i, j, k] = n_left[i, jd, k]
+                n_right[i, j, k] = n_right[i, jd, k]
+                n_virtual[i, j, k] = n_virtual[i, jd, k]
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -360,6 +399,11 @@ def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
     3 narrower than min_width, 4 wider than max_width, 5 too few contact points.
     ``virtual`` (n,) uint8 marks points added by completion; ``n_virtual`` counts them among the
     contact points of both pads.
+
+    Rotations whose footprints cover the same points are closed once: turning the pad half a
+    turn about x only swaps the signs of its two in-plane coordinates, and turning a square pad
+    a quarter turn swaps them, so with 12 rotations a square pad has 3 distinct footprints and
+    a rectangular one 6. (The poses still differ: the hand approaches from another side.)
     """
     m = samples.shape[0]
     n_chunks = min(m, 256)  # each chunk of samples reuses its buffers
