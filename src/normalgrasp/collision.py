@@ -87,7 +87,7 @@ def occluded_fraction(grasps2world: np.ndarray, widths: np.ndarray, gripper, fre
     if len(widths) == 0:
         return np.zeros(0)
     local = pad_samples(gripper, widths)
-    world = np.einsum("nij,nkj->nki", grasps2world[:, :3, :3], local) + grasps2world[:, None, :3, 3]
+    world = boxes_world(grasps2world, local)
     return free_space.occluded(world.reshape(-1, 3), margin).reshape(len(widths), -1).mean(axis=1)
 
 
@@ -118,7 +118,7 @@ def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: Collis
 
 def boxes_world(grasps2world: np.ndarray, centres: np.ndarray):
     """Box centres in the world frame, ``(n, b, 3)``."""
-    return np.einsum("nij,nbj->nbi", grasps2world[:, :3, :3], centres) + grasps2world[:, None, :3, 3]
+    return centres @ grasps2world[:, :3, :3].transpose(0, 2, 1) + grasps2world[:, None, :3, 3]
 
 
 def above_plane(grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, plane, clearance: float) -> np.ndarray:
@@ -127,16 +127,20 @@ def above_plane(grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarra
         return np.ones(len(grasps2world), dtype=bool)
     normal_local = np.einsum("nij,i->nj", grasps2world[:, :3, :3], plane.normal)  # plane normal in each gripper frame
     centre_height = plane.height(boxes_world(grasps2world, centres).reshape(-1, 3)).reshape(centres.shape[:2])
-    lowest = centre_height - np.einsum("nj,nbj->nb", np.abs(normal_local), halves)
+    lowest = centre_height - (halves @ np.abs(normal_local)[:, :, None])[:, :, 0]
     return np.all(lowest >= clearance, axis=1)
 
 
-def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, limit: int) -> np.ndarray:
-    """Points inside the hand boxes per candidate (exact up to ``limit + 1``)."""
+def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, limit: int,
+                         points_in_cells=None) -> np.ndarray:
+    """Points inside the hand boxes per candidate (exact up to ``limit + 1``). ``points_in_cells``:
+    ``grid.in_cell_order(points_world)[0]`` when the caller already has it."""
     from ._kernels import count_in_boxes
 
     counts = np.zeros(len(grasps2world), dtype=np.int64)
     if len(grasps2world):
-        count_in_boxes(*grid.in_cell_order(points_world), *grid.arrays(), np.ascontiguousarray(grasps2world[:, :3, :3]),
+        if points_in_cells is None:
+            points_in_cells = grid.in_cell_order(points_world)[0]
+        count_in_boxes(points_in_cells, *grid.arrays(), np.ascontiguousarray(grasps2world[:, :3, :3]),
                        np.ascontiguousarray(boxes_world(grasps2world, centres)), np.ascontiguousarray(halves), int(limit), counts)
     return counts

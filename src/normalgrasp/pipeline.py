@@ -296,6 +296,7 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     p = config.collision
     check_view = free_space is not None and p.max_occluded < 1
     verdict = np.full(len(cands), -1, dtype=np.int8)  # index into VERDICTS once evaluated
+    points_in_cells = grid.in_cell_order(points_world)[0]
 
     def evaluate(idx):
         """Collision verdicts and poses of the candidates ``idx`` (thesis step 7)."""
@@ -315,7 +316,7 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
                 raise InputError(f"reachable() must return a bool mask of shape ({len(ok)},), got {mask.shape}")
             why[ok[~mask]] = 4
         ok = np.flatnonzero(why == 0)
-        counts = count_points_in_hand(points_world, grid, poses[ok], centres[ok], halves[ok], p.max_points)
+        counts = count_points_in_hand(points_world, grid, poses[ok], centres[ok], halves[ok], p.max_points, points_in_cells)
         why[ok[counts > p.max_points]] = 5
         verdict[idx] = why
         return why == 0, poses
