@@ -40,6 +40,23 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def cpu_jiffies():
+    """``(steal, total)`` CPU time of this machine since boot (Linux ``/proc/stat``), or None.
+    Steal is time the hypervisor gave to other guests while ours were runnable: on a shared VM
+    it is why the same run takes 20% longer one minute than the next."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    return fields[7], sum(fields)
+
+
+def steal_percent(before, after):
+    if before is None or after is None or after[1] == before[1]:
+        return None
+    return 100.0 * (after[0] - before[0]) / (after[1] - before[1])
+
+
 def time_file(path, repeat: int, config: DetectorConfig, **kw):
     """Median seconds per stage of ``detect`` on a file (load included), after one warm-up."""
     runs = []
@@ -54,9 +71,10 @@ def time_file(path, repeat: int, config: DetectorConfig, **kw):
         runs.append((stages, result))
     runs = runs[1:]
     med = {k: float(np.median([r[0][k] for r in runs])) for k in runs[0][0]}
+    totals = [r[0]["total"] for r in runs]
     result = runs[-1][1]
     n_cand = next(s["in"] for s in result.report if s["stage"] == "contacts")
-    return {"seconds": med, "candidates": n_cand, "candidates_per_s": n_cand / med["total"], "grasps": len(result),
+    return {"seconds": med, "total_min": float(min(totals)), "total_max": float(max(totals)), "candidates": n_cand, "candidates_per_s": n_cand / med["total"], "grasps": len(result),
             "points": result.report[0]["in"], "samples": next(s["samples"] for s in result.report if s["stage"] == "sampling")}
 
 
@@ -125,13 +143,17 @@ def main(argv=None) -> int:
         pose = Path(tmp) / "pose.txt"
         np.savetxt(pose, camera2world)
         thesis = config.replace(sampling={"samples": THESIS_SAMPLES})
+        before = cpu_jiffies()
         report["thesis_scale"] = time_file(path, args.repeat, thesis, camera2world=camera2world)
+        report["thesis_scale"]["cpu_steal_percent"] = steal_percent(before, cpu_jiffies())
         print(f"thesis scale: {report['thesis_scale']['points']} points, {THESIS_SAMPLES} samples, "
               f"{report['thesis_scale']['candidates']} candidates")
         for k, v in report["thesis_scale"]["seconds"].items():
             print(f"  {k:<11} {v:7.3f} s")
-        print(f"  {report['thesis_scale']['candidates_per_s']:.3g} candidates/s, {report['thesis_scale']['grasps']} grasps, "
-              f"thesis 90 s -> x{90 / report['thesis_scale']['seconds']['total']:.0f}")
+        t = report["thesis_scale"]
+        steal = "n/a" if t["cpu_steal_percent"] is None else f"{t['cpu_steal_percent']:.0f}%"
+        print(f"  {t['candidates_per_s']:.3g} candidates/s, {t['grasps']} grasps, thesis 90 s -> x{90 / t['seconds']['total']:.0f}; "
+              f"total over the {args.repeat} runs {t['total_min']:.3f}-{t['total_max']:.3f} s; CPU stolen by the hypervisor {steal}")
         if args.scaling:
             report["scaling"] = scaling(points_camera, camera2world, config, tmp, args.png)
     report["reference"] = reference_ratio(points_camera, camera2world, config)
@@ -144,13 +166,17 @@ def main(argv=None) -> int:
     report["sampler_spread"] = fps_spread(obj, 2000, np.random.default_rng(0))
     print(f"sampler spread on {len(obj)} object points, 2000 samples: {report['sampler_spread']}")
     if REAL.is_dir():
+        before = cpu_jiffies()
         report["real"] = {}
         for name in ["gpd/table_mug.pcd", "pcl/table_scene_mug_stereo_textured.pcd"] + [
                 f"6dof_graspnet/{n}.npy" for n in ("blue_mug", "cheezit", "mustard", "sugar")]:
             res = time_file(REAL / name, args.repeat, config)
             report["real"][name] = res
             print(f"{name:<42} {res['points']:>7} pts {res['samples']:>6} samples {res['seconds']['total']:6.3f} s "
-                  f"{res['grasps']} grasps")
+                  f"({res['total_min']:.3f}-{res['total_max']:.3f}) {res['grasps']} grasps")
+        report["real_cpu_steal_percent"] = steal_percent(before, cpu_jiffies())
+        if report["real_cpu_steal_percent"] is not None:
+            print(f"CPU stolen by the hypervisor during the captures: {report['real_cpu_steal_percent']:.0f}%")
     report["peak_memory_mb"] = peak_mb()
     print(f"peak memory {report['peak_memory_mb']:.0f} MB")
     if args.json:

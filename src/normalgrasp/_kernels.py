@@ -165,6 +165,7 @@ def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
 
 
 N_BINS = 4096
+E_MINUS_2 = math.exp(-2.0)  # point_score(c) * point_score(-c)
 
 
 @njit(cache=True, error_model="numpy")
@@ -184,29 +185,32 @@ def _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, sta
     r2 = r * r
     inv = N_BINS / (w_max + margin)
     count[:] = 0
+    p0, p1, p2 = p[0], p[1], p[2]
+    x0, x1, x2 = x[0], x[1], x[2]
+    u0, u1, u2 = u[0], u[1], u[2]
+    v0, v1, v2 = v[0], v[1], v[2]
     n = 0
-    for kc in range(n_keys):
+    for kc in range(n_keys):  # branch-free compaction: every point is written, the kept advance n
         for t in range(start[keys[kc]], start[keys[kc] + 1]):
             q = order[t]
-            dx = points[q, 0] - p[0]
-            dy = points[q, 1] - p[1]
-            dz = points[q, 2] - p[2]
-            s = dx * x[0] + dy * x[1] + dz * x[2]
-            if s < -margin or s > w_max:
-                continue
-            a = dx * u[0] + dy * u[1] + dz * u[2]
-            b = dx * v[0] + dy * v[1] + dz * v[2]
-            if a * a + b * b > r2:
-                continue
+            dx = points[q, 0] - p0
+            dy = points[q, 1] - p1
+            dz = points[q, 2] - p2
+            s = dx * x0 + dy * x1 + dz * x2
+            a = dx * u0 + dy * u1 + dz * u2
+            b = dx * v0 + dy * v1 + dz * v2
             ss[n] = s
             aa[n] = a
             bb[n] = b
-            nx[n] = normals[q, 0] * x[0] + normals[q, 1] * x[1] + normals[q, 2] * x[2]
-            vv[n] = virtual[q]
-            k = min(int((s + margin) * inv), N_BINS - 1)
-            bins[n] = k
-            count[k + 1] += 1
-            n += 1
+            bins[n] = q
+            n += (s >= -margin) & (s <= w_max) & (a * a + b * b <= r2)
+    for t in range(n):
+        q = bins[t]
+        nx[t] = normals[q, 0] * x0 + normals[q, 1] * x1 + normals[q, 2] * x2
+        vv[t] = virtual[q]
+        k = min(int((ss[t] + margin) * inv), N_BINS - 1)
+        bins[t] = k
+        count[k + 1] += 1
     for k in range(N_BINS):  # counting sort by bin, then insertion sort within the (few-point) bins
         count[k + 1] += count[k]
     for t in range(n):
@@ -307,9 +311,9 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
             while e < n and gs[e] <= widths[k]:
                 e += 1
             ends[k] = e
-        for t in range(n):  # each point's score under either pad
+        for t in range(n):  # each point's score under either pad: exp(-(1 + c)) and exp(-(1 - c)), one exp
             left_score[t] = point_score(gnx[t])  # left pad normal is +x
-            right_score[t] = point_score(-gnx[t])  # right pad normal is -x
+            right_score[t] = E_MINUS_2 / left_score[t]  # right pad normal is -x
         for j in range(n_distinct):
             theta = 2.0 * math.pi * j / n_rot
             c = math.cos(theta)
