@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from conftest import random_rigid
 
 from normalgrasp import detect, scenes
@@ -135,25 +136,33 @@ def test_gripper_presets_cap_the_width():
         assert np.all(np.abs(result.widths - 0.05) < 0.005)  # 9 cm is wider than both
 
 
-def test_fast_path_agrees_with_reference():
+@pytest.mark.parametrize("pad, rotations", [
+    (None, 12),  # square pad: the kernel closes 3 of the 12 footprints and copies the rest
+    ((0.022, 0.012), 12),  # rectangular pad: 6 of 12
+    ((0.022, 0.012), 7),  # an odd count: no two footprints alike
+])
+def test_fast_path_agrees_with_reference(pad, rotations):
+    import dataclasses
+
     from normalgrasp import reference
     from normalgrasp.contacts import candidates_from_contacts, close_fingers
     from normalgrasp.sampling import candidate_frames, desired_normals
 
     config = DetectorConfig()
-    g = config.gripper
+    g = config.gripper if pad is None else dataclasses.replace(config.gripper, pad_width=pad[0], pad_height=pad[1])
     points, normals = scenes.box_on_table((0.05, 0.07, 0.10), spacing=0.004)
     rng = np.random.default_rng(1)
     points = points + rng.normal(0, 0.0003, points.shape)  # no point exactly on a box face
     pick = rng.choice(np.flatnonzero(points[:, 2] > 0.02), 40, replace=False)
     samples = points[pick]
     grid = build_grid(points, 0.01)
-    x, u, v = candidate_frames(desired_normals(grid, points, normals, samples, 0.5 * g.pad_width), np.array([0, 0, 1.0]), 12, rng)
+    x, u, v = candidate_frames(desired_normals(grid, points, normals, samples, 0.5 * g.pad_width), np.array([0, 0, 1.0]),
+                               rotations, rng)
     widths = config.sampling.resolved_widths(g.max_opening)
-    status, lo, hi, score, _, _, _ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, config.contacts, 12)
-    fast = candidates_from_contacts(status, lo, hi, score, samples, x, u, v, g, config.contacts, 12)
+    status, lo, hi, score, _, _, _ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, config.contacts, rotations)
+    fast = candidates_from_contacts(status, lo, hi, score, samples, x, u, v, g, config.contacts, rotations)
     table = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
-    ref = reference.evaluate(points, normals, samples, x, u, v, widths, g, config.contacts, config.collision, table, 12)
+    ref = reference.evaluate(points, normals, samples, x, u, v, widths, g, config.contacts, config.collision, table, rotations)
     assert np.array_equal(status.reshape(-1, len(widths)), ref["status"])
     assert len(fast) == len(ref["scores"]) > 50
     assert np.allclose(fast.scores, ref["scores"], atol=1e-6)
@@ -304,3 +313,23 @@ def test_default_sampling_keeps_samples_apart_and_covers_every_point():
     assert tree.query(points[chosen], k=2)[0][:, 1].min() > params.spacing  # no two samples closer
     assert np.array_equal(chosen, params.sample(points, np.random.default_rng(0)))  # seeded
     assert 0.05 * len(points) < len(chosen) < 0.5 * len(points)
+
+
+def test_best_first_is_the_head_of_the_full_ranking_ties_included():
+    from normalgrasp.ranking import best_first, score_order
+
+    rng = np.random.default_rng(0)
+    scores = np.round(rng.uniform(size=20_000), 2)  # about 200 candidates share each score
+    for count in (1, 7, 256, 4096, 19_999, 20_000, 30_000):
+        assert np.array_equal(best_first(scores, count), score_order(scores)[:count])
+
+
+def test_voxel_index_numbers_voxels_as_a_sort_of_their_keys_does():
+    from normalgrasp.spatial import voxel_index, voxel_keys
+
+    rng = np.random.default_rng(0)
+    points = rng.uniform(0, 0.3, (5000, 3))
+    for size in (0.001, 0.01, 0.1):  # sparse keys (sorted) and dense keys (a table)
+        inverse, count = voxel_index(points, size)
+        keys, expected = np.unique(voxel_keys(points, size), return_inverse=True)
+        assert count == len(keys) and np.array_equal(inverse, expected.ravel())
