@@ -114,7 +114,7 @@ def select(scores: np.ndarray, evaluate, params: RankingParams):
         if not len(idx):
             break
         pos += len(idx)
-        batch = min(batch * 2, 1 << 16)
+        batch = min(batch * 2, 2048)  # small steps: the last batch is mostly wasted work
         free, poses = evaluate(idx)
         checked.append(idx)
         cand, cand_poses = idx[free], poses[free]
