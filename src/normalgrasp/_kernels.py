@@ -532,3 +532,344 @@ def view_bins(points, camera, axis, a, b, angular_bin, i_out, j_out, ranges):
         i_out[t] = int(math.floor(math.atan2(dx * a[0] + dy * a[1] + dz * a[2], f) / angular_bin))
         j_out[t] = int(math.floor(math.atan2(dx * b[0] + dy * b[1] + dz * b[2], f) / angular_bin))
         ranges[t] = math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+KNN_BUCKETS = 64  # squared-distance buckets of the neighbour selection
+
+
+@njit(cache=True, inline="always")
+def _before(d_a, i_a, d_b, i_b):
+    """Order of neighbours: by squared distance, then by row (so ties are broken the same way
+    whatever order the cells are visited in)."""
+    return d_a < d_b or (d_a == d_b and i_a < i_b)
+
+
+@njit(cache=True, inline="always")
+def _find_key(keys, key):
+    """Row of ``key`` in the sorted ``keys``, or -1."""
+    lo, hi = 0, keys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < keys.shape[0] and keys[lo] == key:
+        return lo
+    return -1
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def nearest_in_cells(points, rows, cell_ijk, cell_keys, cell_start, dims, cell, k, slot, out_index, out_d2):
+    """The ``k`` nearest points (the point itself included) of each wanted point, among the
+    points within ``cell`` of it: a 3 x 3 x 3 block of cells holds all of those.
+
+    points (n, 3) : sorted by cell; rows (n,) : their rows in the caller's array; the occupied
+    cells: ``cell_ijk`` (c, 3), sorted ``cell_keys`` (c,), points ``cell_start[c]:cell_start[c+1]``.
+    slot (n,) : by caller row, the output row of each wanted point, -1 for the others. Writes
+    ``out_index[slot]`` (caller rows) and ``out_d2[slot]`` ascending by (d2, row); a point
+    with fewer than ``k`` points within ``cell`` gets ``out_index[slot, 0] = -1``.
+
+    Selection without sorting every candidate: the squared distances in [0, cell^2] are
+    counted in KNN_BUCKETS buckets; the buckets below the one holding the k-th are taken
+    whole, and only that bucket's few points are compared.
+    """
+    n_cells = cell_keys.shape[0]
+    chunks = min(n_cells, 256)
+    r2 = cell * cell
+    scale = KNN_BUCKETS / r2
+    for ch in prange(chunks):
+        capacity = 1
+        for c in range(ch * n_cells // chunks, (ch + 1) * n_cells // chunks):
+            for p in range(cell_start[c], cell_start[c + 1]):
+                if slot[rows[p]] >= 0:
+                    capacity = max(capacity, _block_size(cell_ijk[c], 1, cell_keys, cell_start, dims))
+                    break
+        cx = np.empty(capacity)
+        cy = np.empty(capacity)
+        cz = np.empty(capacity)
+        crow = np.empty(capacity, dtype=np.int64)
+        d2 = np.empty(capacity)
+        close = np.empty(capacity, dtype=np.int64)
+        bucket = np.empty(capacity, dtype=np.int64)
+        edge_d2 = np.empty(capacity)
+        edge_row = np.empty(capacity, dtype=np.int64)
+        count = np.zeros(KNN_BUCKETS, dtype=np.int64)
+        for c in range(ch * n_cells // chunks, (ch + 1) * n_cells // chunks):
+            a, b = cell_start[c], cell_start[c + 1]
+            todo = False
+            for p in range(a, b):
+                if slot[rows[p]] >= 0:
+                    todo = True
+                    break
+            if not todo:
+                continue
+            m = 0
+            for i in range(max(cell_ijk[c, 0] - 1, 0), min(cell_ijk[c, 0] + 2, dims[0])):
+                for j in range(max(cell_ijk[c, 1] - 1, 0), min(cell_ijk[c, 1] + 2, dims[1])):
+                    for kk in range(max(cell_ijk[c, 2] - 1, 0), min(cell_ijk[c, 2] + 2, dims[2])):
+                        f = _find_key(cell_keys, (i * dims[1] + j) * dims[2] + kk)
+                        if f < 0:
+                            continue
+                        for q in range(cell_start[f], cell_start[f + 1]):
+                            cx[m] = points[q, 0]
+                            cy[m] = points[q, 1]
+                            cz[m] = points[q, 2]
+                            crow[m] = rows[q]
+                            m += 1
+            for p in range(a, b):
+                row = slot[rows[p]]
+                if row < 0:
+                    continue
+                px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+                for t in range(m):
+                    dx, dy, dz = cx[t] - px, cy[t] - py, cz[t] - pz
+                    d2[t] = dx * dx + dy * dy + dz * dz
+                near = 0
+                for t in range(m):  # the candidates within the radius, without branches
+                    close[near] = t
+                    near += d2[t] <= r2
+                if near < k:
+                    out_index[row, 0] = -1
+                    continue
+                count[:] = 0
+                for s in range(near):
+                    bk = min(int(d2[close[s]] * scale), KNN_BUCKETS - 1)
+                    bucket[s] = bk
+                    count[bk] += 1
+                below, edge = 0, 0
+                while below + count[edge] < k:
+                    below += count[edge]
+                    edge += 1
+                taken, n_edge = 0, 0
+                for s in range(near):
+                    t = close[s]
+                    if bucket[s] < edge:
+                        out_index[row, taken] = crow[t]
+                        out_d2[row, taken] = d2[t]
+                        taken += 1
+                    elif bucket[s] == edge:
+                        edge_d2[n_edge] = d2[t]
+                        edge_row[n_edge] = crow[t]
+                        n_edge += 1
+                for s in range(k - taken):  # the rest from the edge bucket, nearest first
+                    best = s
+                    for t in range(s + 1, n_edge):
+                        if _before(edge_d2[t], edge_row[t], edge_d2[best], edge_row[best]):
+                            best = t
+                    bd, br = edge_d2[best], edge_row[best]
+                    edge_d2[best], edge_row[best] = edge_d2[s], edge_row[s]
+                    out_index[row, taken + s] = br
+                    out_d2[row, taken + s] = bd
+                for s in range(1, taken):  # sort the whole buckets' points (the edge ones are larger)
+                    bd, br = out_d2[row, s], out_index[row, s]
+                    t = s - 1
+                    while t >= 0 and _before(bd, br, out_d2[row, t], out_index[row, t]):
+                        out_d2[row, t + 1] = out_d2[row, t]
+                        out_index[row, t + 1] = out_index[row, t]
+                        t -= 1
+                    out_d2[row, t + 1] = bd
+                    out_index[row, t + 1] = br
+
+
+@njit(cache=True)
+def _block_size(ijk, ring, cell_keys, cell_start, dims):
+    """Points in the cells at most ``ring`` cells from cell ``ijk`` (a (2 ring + 1)^3 block)."""
+    total = 0
+    for i in range(max(ijk[0] - ring, 0), min(ijk[0] + ring + 1, dims[0])):
+        for j in range(max(ijk[1] - ring, 0), min(ijk[1] + ring + 1, dims[1])):
+            for kk in range(max(ijk[2] - ring, 0), min(ijk[2] + ring + 1, dims[2])):
+                f = _find_key(cell_keys, (i * dims[1] + j) * dims[2] + kk)
+                if f >= 0:
+                    total += cell_start[f + 1] - cell_start[f]
+    return total
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def nearest_beyond(points, rows, position, cell_ijk, cell_keys, cell_start, dims, cell, k, todo, slot, out_index, out_d2):
+    """The k nearest points of the rows ``todo`` that :func:`nearest_in_cells` left unsettled
+    (same arguments; ``position[row]`` is the row's place in the cell-sorted ``points``): blocks of 5^3, 7^3, ... cells around the
+    point until k points lie within the block's guaranteed radius, or the block covers the grid."""
+    widest = max(dims[0], dims[1], dims[2])
+    for t in prange(todo.shape[0]):
+        row = slot[todo[t]]
+        p = position[todo[t]]
+        ijk = cell_ijk[_cell_of(cell_start, p)]
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        ring = 2
+        while True:
+            whole = ring >= widest
+            m = _block_size(ijk, ring, cell_keys, cell_start, dims)
+            d2 = np.empty(m)
+            crow = np.empty(m, dtype=np.int64)
+            m = 0
+            for i in range(max(ijk[0] - ring, 0), min(ijk[0] + ring + 1, dims[0])):
+                for j in range(max(ijk[1] - ring, 0), min(ijk[1] + ring + 1, dims[1])):
+                    for kk in range(max(ijk[2] - ring, 0), min(ijk[2] + ring + 1, dims[2])):
+                        f = _find_key(cell_keys, (i * dims[1] + j) * dims[2] + kk)
+                        if f < 0:
+                            continue
+                        for q in range(cell_start[f], cell_start[f + 1]):
+                            dx, dy, dz = points[q, 0] - px, points[q, 1] - py, points[q, 2] - pz
+                            d2[m] = dx * dx + dy * dy + dz * dz
+                            crow[m] = rows[q]
+                            m += 1
+            r2 = (ring * cell) ** 2
+            inside = 0
+            for s in range(m):
+                inside += d2[s] <= r2
+            if inside >= k or whole:
+                for s in range(k):  # selection of the k nearest by (d2, row)
+                    best = s
+                    for u in range(s + 1, m):
+                        if _before(d2[u], crow[u], d2[best], crow[best]):
+                            best = u
+                    bd, br = d2[best], crow[best]
+                    d2[best], crow[best] = d2[s], crow[s]
+                    d2[s], crow[s] = bd, br
+                    out_index[row, s] = br
+                    out_d2[row, s] = bd
+                break
+            ring = min(2 * ring, widest)
+
+
+@njit(cache=True, inline="always")
+def _cell_of(cell_start, p):
+    """The occupied cell holding place ``p`` of the cell-sorted points: the last cell starting at
+    or before ``p``."""
+    lo, hi = 0, cell_start.shape[0] - 1
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if cell_start[mid] <= p:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, inline="always")
+def _eigenvector0(a00, a01, a02, a11, a12, a22, value):
+    """Eigenvector of the symmetric 3 x 3 matrix ``a`` for a simple eigenvalue: the largest cross
+    product of two rows of ``a - value I``."""
+    r0 = (a00 - value, a01, a02)
+    r1 = (a01, a11 - value, a12)
+    r2 = (a02, a12, a22 - value)
+    c01 = (r0[1] * r1[2] - r0[2] * r1[1], r0[2] * r1[0] - r0[0] * r1[2], r0[0] * r1[1] - r0[1] * r1[0])
+    c02 = (r0[1] * r2[2] - r0[2] * r2[1], r0[2] * r2[0] - r0[0] * r2[2], r0[0] * r2[1] - r0[1] * r2[0])
+    c12 = (r1[1] * r2[2] - r1[2] * r2[1], r1[2] * r2[0] - r1[0] * r2[2], r1[0] * r2[1] - r1[1] * r2[0])
+    d01 = c01[0] * c01[0] + c01[1] * c01[1] + c01[2] * c01[2]
+    d02 = c02[0] * c02[0] + c02[1] * c02[1] + c02[2] * c02[2]
+    d12 = c12[0] * c12[0] + c12[1] * c12[1] + c12[2] * c12[2]
+    if d01 >= d02 and d01 >= d12:
+        s = 1.0 / math.sqrt(d01)
+        return c01[0] * s, c01[1] * s, c01[2] * s
+    if d02 >= d12:
+        s = 1.0 / math.sqrt(d02)
+        return c02[0] * s, c02[1] * s, c02[2] * s
+    s = 1.0 / math.sqrt(d12)
+    return c12[0] * s, c12[1] * s, c12[2] * s
+
+
+@njit(cache=True, inline="always")
+def _eigenvector1(a00, a01, a02, a11, a12, a22, w0, w1, w2, value):
+    """Eigenvector for ``value`` orthogonal to the unit eigenvector ``w``: solved in the plane
+    orthogonal to ``w`` (robust when two eigenvalues are close)."""
+    if abs(w0) > abs(w1):
+        s = 1.0 / math.sqrt(w0 * w0 + w2 * w2)
+        u0, u1, u2 = -w2 * s, 0.0, w0 * s
+    else:
+        s = 1.0 / math.sqrt(w1 * w1 + w2 * w2)
+        u0, u1, u2 = 0.0, w2 * s, -w1 * s
+    v0, v1, v2 = w1 * u2 - w2 * u1, w2 * u0 - w0 * u2, w0 * u1 - w1 * u0
+    au0, au1, au2 = a00 * u0 + a01 * u1 + a02 * u2, a01 * u0 + a11 * u1 + a12 * u2, a02 * u0 + a12 * u1 + a22 * u2
+    av0, av1, av2 = a00 * v0 + a01 * v1 + a02 * v2, a01 * v0 + a11 * v1 + a12 * v2, a02 * v0 + a12 * v1 + a22 * v2
+    m00 = u0 * au0 + u1 * au1 + u2 * au2 - value
+    m01 = u0 * av0 + u1 * av1 + u2 * av2
+    m11 = v0 * av0 + v1 * av1 + v2 * av2 - value
+    if abs(m00) >= abs(m11):
+        if max(abs(m00), abs(m01)) > 0.0:
+            if abs(m00) >= abs(m01):
+                m01 /= m00
+                m00 = 1.0 / math.sqrt(1.0 + m01 * m01)
+                m01 *= m00
+            else:
+                m00 /= m01
+                m01 = 1.0 / math.sqrt(1.0 + m00 * m00)
+                m00 *= m01
+            return m01 * u0 - m00 * v0, m01 * u1 - m00 * v1, m01 * u2 - m00 * v2
+        return u0, u1, u2
+    if max(abs(m11), abs(m01)) > 0.0:
+        if abs(m11) >= abs(m01):
+            m01 /= m11
+            m11 = 1.0 / math.sqrt(1.0 + m01 * m01)
+            m01 *= m11
+        else:
+            m11 /= m01
+            m01 = 1.0 / math.sqrt(1.0 + m11 * m11)
+            m11 *= m01
+        return m11 * u0 - m01 * v0, m11 * u1 - m01 * v1, m11 * u2 - m01 * v2
+    return u0, u1, u2
+
+
+@njit(cache=True, inline="always")
+def _least_eigenvector(a00, a01, a02, a11, a12, a22):
+    """Unit eigenvector of the smallest eigenvalue of a symmetric 3 x 3 matrix, in closed form
+    (D. Eberly's robust method, the one Open3D uses for its normals); (0, 0, 1) for a zero or
+    an isotropic matrix with no preferred direction."""
+    big = max(abs(a00), abs(a01), abs(a02), abs(a11), abs(a12), abs(a22))
+    if big == 0.0:
+        return 0.0, 0.0, 1.0
+    a00, a01, a02, a11, a12, a22 = a00 / big, a01 / big, a02 / big, a11 / big, a12 / big, a22 / big
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    if off == 0.0:  # diagonal
+        if a00 < a11 and a00 < a22:
+            return 1.0, 0.0, 0.0
+        if a11 < a00 and a11 < a22:
+            return 0.0, 1.0, 0.0
+        return 0.0, 0.0, 1.0
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = math.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
+    c00 = b11 * b22 - a12 * a12
+    c01 = a01 * b22 - a12 * a02
+    c02 = a01 * a12 - b11 * a02
+    half_det = min(max(0.5 * (b00 * c00 - a01 * c01 + a02 * c02) / (p * p * p), -1.0), 1.0)
+    angle = math.acos(half_det) / 3.0
+    beta2 = 2.0 * math.cos(angle)
+    beta0 = 2.0 * math.cos(angle + 2.0 * math.pi / 3.0)
+    beta1 = -(beta0 + beta2)
+    if half_det >= 0.0:  # the largest eigenvalue is the well separated one: solve it first
+        e2 = _eigenvector0(a00, a01, a02, a11, a12, a22, q + p * beta2)
+        e1 = _eigenvector1(a00, a01, a02, a11, a12, a22, e2[0], e2[1], e2[2], q + p * beta1)
+        return e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]
+    return _eigenvector0(a00, a01, a02, a11, a12, a22, q + p * beta0)
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def plane_normals(points, neighbours, counts, out):
+    """``out[i]``: the unit normal of the plane fitted to the points ``neighbours[i, :counts[i]]``
+    (the eigenvector of their covariance with the smallest eigenvalue); (0, 0, 1) with fewer
+    than three points."""
+    for i in prange(points.shape[0]):
+        m = counts[i]
+        if m < 3:
+            out[i, 0], out[i, 1], out[i, 2] = 0.0, 0.0, 1.0
+            continue
+        mx = my = mz = 0.0
+        for t in range(m):
+            q = neighbours[i, t]
+            mx += points[q, 0]
+            my += points[q, 1]
+            mz += points[q, 2]
+        mx, my, mz = mx / m, my / m, mz / m
+        xx = xy = xz = yy = yz = zz = 0.0
+        for t in range(m):
+            q = neighbours[i, t]
+            dx, dy, dz = points[q, 0] - mx, points[q, 1] - my, points[q, 2] - mz
+            xx += dx * dx
+            xy += dx * dy
+            xz += dx * dz
+            yy += dy * dy
+            yz += dy * dz
+            zz += dz * dz
+        out[i, 0], out[i, 1], out[i, 2] = _least_eigenvector(xx / m, xy / m, xz / m, yy / m, yz / m, zz / m)

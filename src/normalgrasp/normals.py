@@ -1,8 +1,9 @@
 """Stage 3, surface normals (thesis 3.3.1, Algorithm 1 line 4).
 
-Open3D's hybrid KD-tree search: up to ``max_nn`` neighbours within ``radius`` (the thesis's
-12 and 0.1 m). A single-view cloud's normals point towards the camera; a complete
-(reconstructed or fused) cloud's normals are oriented consistently and then outward.
+The plane through each point's ``max_nn`` nearest neighbours within ``radius`` (the thesis's
+12 and 0.1 m, as Open3D's hybrid search), reusing the neighbour lists of the outlier removal.
+A single-view cloud's normals point towards the camera; a complete (reconstructed or fused)
+cloud's normals are oriented consistently and then outward.
 """
 
 from __future__ import annotations
@@ -35,16 +36,38 @@ class NormalParams:
             raise ConfigError(f"normals.orientation must be one of {ORIENTATIONS}, got {self.orientation!r}")
 
 
-def estimate_normals(points_world: np.ndarray, camera_position_world: np.ndarray, params: NormalParams) -> np.ndarray:
-    """Unit normals ``(n, 3)`` of ``points_world (n, 3)``, oriented per ``params.orientation``."""
-    import open3d as o3d
+def estimate_normals(points_world: np.ndarray, camera_position_world: np.ndarray, params: NormalParams,
+                     neighbours: "np.ndarray | None" = None, distances: "np.ndarray | None" = None) -> np.ndarray:
+    """Unit normals ``(n, 3)`` of ``points_world (n, 3)``, oriented per ``params.orientation``.
 
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_world))
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=params.radius, max_nn=params.max_nn))
+    Each normal is the least-spread direction of the point's ``max_nn`` nearest points within
+    ``radius`` (itself included), as Open3D's ``estimate_normals`` with a hybrid search computes
+    it (the same closed-form eigenvector; ``tests/test_neighbours.py`` compares the two).
+    ``neighbours, distances (n, k)``: nearest-neighbour lists already found (the outlier
+    removal's, ascending, -1 where missing); rows with fewer than ``max_nn`` are searched again.
+    """
+    from ._kernels import plane_normals
+    from .spatial import nearest_neighbours
+
+    points_world = np.ascontiguousarray(points_world, dtype=float)
+    n = len(points_world)
+    k = min(params.max_nn, n)
+    if neighbours is None or neighbours.shape[1] < k:
+        index, dist = nearest_neighbours(points_world, k)
+    else:
+        index, dist = neighbours[:, :k].copy(), distances[:, :k].copy()
+        short = np.flatnonzero(index[:, -1] < 0)
+        if len(short):
+            index[short], dist[short] = nearest_neighbours(points_world, k, rows=short)
+    counts = np.sum(dist <= params.radius, axis=1)
+    normals = np.empty((n, 3))
+    plane_normals(points_world, np.ascontiguousarray(index), counts, normals)
     if params.orientation == "camera":
-        pcd.orient_normals_towards_camera_location(np.asarray(camera_position_world, dtype=float))
-        return np.asarray(pcd.normals).copy()
-    return orient_outward(points_world, np.asarray(pcd.normals).copy(), params.max_nn)
+        towards = np.asarray(camera_position_world, dtype=float) - points_world
+        flip = np.einsum("ij,ij->i", normals, towards) < 0
+        normals[flip] *= -1.0
+        return normals
+    return orient_outward(points_world, normals, params.max_nn)
 
 
 def orient_outward(points_world: np.ndarray, normals: np.ndarray, k: int = 12) -> np.ndarray:

@@ -243,7 +243,8 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         normals_world = cloud.normals_world[scene.kept_index]  # used as given: their orientation is the user's
         normals_source = "input"
     else:
-        normals_world = estimate_normals(points_world, cloud.camera_position_world, config.normals)
+        normals_world = estimate_normals(points_world, cloud.camera_position_world, config.normals,
+                                         scene.neighbours, scene.neighbour_distances)
         normals_source = "estimated"
     normals_world = np.ascontiguousarray(normals_world)
     rep.stage("normals", len(points_world), len(points_world), source=normals_source)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .spatial import thinned, voxel_means
+from .spatial import nearest_neighbours, thinned, voxel_means
 
 
 MIN_OBJECT_HEIGHT = 0.004  # m: below this even a clean sensor's table noise passes for an object
@@ -99,6 +99,11 @@ class Scene:
     plane : the table plane, or None when ``table=False``
     roi_min, roi_max : (3,) corners of R_m's bounding box in the world frame
     kept_index : (m,) int, row of each kept point in the input cloud
+    table_points_world : (t, 3) the points on the table plane
+    counts : the number of points after each step (the stage report)
+    neighbours, neighbour_distances : (m, k) the outlier removal's nearest neighbours of each
+        kept point among the kept points (rows of points_world, ascending distance in metres,
+        -1 and inf where a neighbour was removed), or None; the normals stage reuses them
     """
 
     points_world: np.ndarray
@@ -110,6 +115,8 @@ class Scene:
     kept_index: np.ndarray
     table_points_world: np.ndarray
     counts: dict
+    neighbours: "np.ndarray | None" = None
+    neighbour_distances: "np.ndarray | None" = None
 
 
 def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, params: PreprocessParams, seed: int = 0) -> Scene:
@@ -118,8 +125,6 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
     Raises InputError when there is no plane (with ``table=True``). A scene with a plane and no
     object is returned with an empty ``object_mask``; the pipeline reports it as "no grasp".
     """
-    import open3d as o3d
-
     counts = {"in": len(points_world)}
     index = np.arange(len(points_world))
     if params.roi_min is not None:
@@ -166,12 +171,13 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         index, points = index[above], points[above]
         counts["above_table"] = len(index)
 
+    neighbours = neighbour_distances = None
     if params.outlier_neighbors > 0 and len(points) > params.outlier_neighbors:
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-        _, keep = pcd.remove_statistical_outlier(params.outlier_neighbors, params.outlier_std_ratio)
-        keep = np.sort(np.asarray(keep, dtype=np.int64))
+        neighbours, neighbour_distances = nearest_neighbours(points, params.outlier_neighbors)
+        keep = statistical_inliers(neighbour_distances, params.outlier_std_ratio)
         counts["outliers"] = len(points) - len(keep)
         index, points = index[keep], points[keep]
+        neighbours, neighbour_distances = _among(keep, neighbours[keep], neighbour_distances[keep])
 
     object_ids = _objects(points, plane, table_points, params)
     object_mask = object_ids >= 0
@@ -185,7 +191,39 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
     else:
         roi_min = roi_max = np.zeros(3)
     counts["out"] = int(object_mask.sum())
-    return Scene(points, object_mask, object_ids, plane, roi_min, roi_max, index, table_points, counts)
+    return Scene(points, object_mask, object_ids, plane, roi_min, roi_max, index, table_points, counts,
+                 neighbours, neighbour_distances)
+
+
+def statistical_inliers(distances: np.ndarray, std_ratio: float) -> np.ndarray:
+    """Rows kept by the statistical outlier removal (PCL's and Open3D's filter), ascending.
+
+    ``distances (n, k)`` are each point's distances to its k nearest points, itself included
+    (the rows of :func:`~normalgrasp.spatial.nearest_neighbours`). A point is kept when its mean
+    distance is positive and below the mean over the cloud plus ``std_ratio`` standard
+    deviations (with Bessel's correction), as Open3D's ``remove_statistical_outlier(k,
+    std_ratio)`` decides; ``tests/test_neighbours.py`` checks that the kept rows are the same.
+    """
+    mean = distances.mean(axis=1)
+    valid = mean > 0
+    if valid.sum() < 2:
+        return np.flatnonzero(valid)
+    spread = mean[valid]
+    threshold = spread.mean() + std_ratio * np.std(spread, ddof=1)
+    return np.flatnonzero(valid & (mean < threshold))
+
+
+def _among(keep: np.ndarray, neighbours: np.ndarray, distances: np.ndarray):
+    """Neighbour lists of the kept points renumbered to the kept rows: removed neighbours go to
+    the end of each row as -1 (distance inf), the kept ones stay in distance order."""
+    renumber = np.full(int(neighbours.max()) + 1, -1, dtype=np.int64)
+    renumber[keep] = np.arange(len(keep))
+    neighbours = renumber[neighbours]
+    rows = np.flatnonzero((neighbours < 0).any(axis=1))  # the few rows next to an outlier
+    moved = np.argsort(neighbours[rows] < 0, axis=1, kind="stable")
+    neighbours[rows] = np.take_along_axis(neighbours[rows], moved, axis=1)
+    distances[rows] = np.where(neighbours[rows] < 0, np.inf, np.take_along_axis(distances[rows], moved, axis=1))
+    return neighbours, distances
 
 
 def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.random.Generator, subset: int = 20_000,

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 MAX_CELLS = 4_000_000
+NEIGHBOUR_TRIAL_CELL = 0.005  # m: the first grid of nearest_neighbours, kept when the cloud's density suits it
 
 
 @dataclass(frozen=True)
@@ -87,3 +88,73 @@ def voxel_index(points_world: np.ndarray, size: float):
 def thinned(values: np.ndarray, at_most: int = 50_000) -> np.ndarray:
     """Every k-th row, at most ``at_most``: enough for a median or a percentile, and faster."""
     return values[:: max(1, -(-len(values) // at_most))]
+
+
+def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | None" = None):
+    """The ``k`` nearest points of each point of ``points_world (n, 3)``, itself included.
+
+    Returns ``index (n, k)`` int64 rows of ``points_world`` and ``distance (n, k)`` in metres,
+    each row ascending (ties by row number). With ``rows`` (a bool mask or row numbers), only
+    for those points: ``(len(rows), k)`` arrays. Needs ``n >= k``.
+
+    Exact, like a KD-tree query: on a grid of occupied cells about 1.3 times the typical k-th
+    neighbour distance, each point's k nearest within one cell of it are selected from the
+    3 x 3 x 3 block around it; the few rows that block does not settle search wider blocks.
+    ``benchmarks/bench_neighbours.py`` compares it with Open3D's KD-tree.
+    """
+    from . import _kernels
+
+    points_world = np.ascontiguousarray(points_world, dtype=float)
+    n = len(points_world)
+    if not 0 < k <= n:
+        raise ValueError(f"nearest_neighbours: k must be in 1..{n}, got {k}")
+    slot = np.arange(n)
+    if rows is not None:
+        rows = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else np.asarray(rows, dtype=np.int64)
+        slot = np.full(n, -1, dtype=np.int64)
+        slot[rows] = np.arange(len(rows))
+    m = n if rows is None else len(rows)
+    index = np.full((m, k), -1, dtype=np.int64)
+    d2 = np.full((m, k), np.inf)
+    if m == 0:
+        return index, d2
+    lo = points_world.min(axis=0)
+    extent = float(np.max(points_world.max(axis=0) - lo))
+    cell = NEIGHBOUR_TRIAL_CELL
+    grid = _occupied_cells(points_world, lo, cell)
+    better = _neighbour_cell(n / len(grid[1]), cell, k, extent)
+    if not 0.75 <= better / cell <= 1.33:
+        cell = better
+        grid = _occupied_cells(points_world, lo, cell)
+    cell_ijk, cell_keys, cell_start, dims, order = grid
+    in_cells = np.ascontiguousarray(points_world[order])
+    _kernels.nearest_in_cells(in_cells, order, cell_ijk, cell_keys, cell_start, dims, cell, k, slot, index, d2)
+    unsettled = index[:, 0] < 0
+    if unsettled.any():
+        todo = np.flatnonzero(unsettled) if rows is None else rows[unsettled]
+        position = np.empty(n, dtype=np.int64)
+        position[order] = np.arange(n)
+        _kernels.nearest_beyond(in_cells, order, position, cell_ijk, cell_keys, cell_start, dims, cell, k, todo, slot,
+                                index, d2)
+    return index, np.sqrt(d2)
+
+
+def _neighbour_cell(per_cell: float, cell: float, k: int, extent: float) -> float:
+    """A cell (m) about 1.3 times the k-th neighbour distance on a surface sampled as densely as
+    a cloud with ``per_cell`` points per occupied cell of ``cell`` metres (a surface crosses a
+    cell over about 1.5 cell faces; k points cover a disc of radius sqrt(k / (pi density)))."""
+    best = cell * 1.3 * np.sqrt(1.5 * k / (np.pi * per_cell))
+    return float(np.clip(best, max(extent * 1e-5, 1e-6), 2.0 * extent + 1e-6))
+
+
+def _occupied_cells(points_world: np.ndarray, lo: np.ndarray, cell: float):
+    """The occupied cells of a grid of ``cell`` metres from ``lo``, in key order: ``(ijk (c, 3),
+    keys (c,), start (c + 1,), dims (3,), order (n,))``, with ``order`` the rows sorted by cell."""
+    ijk = np.floor((points_world - lo) / cell).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    keys = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    order = np.argsort(keys, kind="stable").astype(np.int64)
+    sorted_keys = keys[order]
+    first = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    start = np.append(first, len(keys)).astype(np.int64)
+    return np.ascontiguousarray(ijk[order[first]]), sorted_keys[first], start, dims.astype(np.int64), order
