@@ -45,6 +45,22 @@ def farthest_point_indices(points, k, first):
     return out
 
 
+@njit(cache=True)
+def bounds(points):
+    """``(lo (3,), hi (3,))``: the per-axis minimum and maximum of ``points (n, 3)``, n >= 1, in
+    one pass (numpy's ``min(axis=0)`` and ``max(axis=0)`` walk the array once each, strided)."""
+    lo = points[0].copy()
+    hi = points[0].copy()
+    for i in range(1, points.shape[0]):
+        for d in range(3):
+            v = points[i, d]
+            if v < lo[d]:
+                lo[d] = v
+            if v > hi[d]:
+                hi[d] = v
+    return lo, hi
+
+
 @njit(cache=True, inline="always")
 def _cell_range(lo, hi, origin, cell, dims, d):
     """Cells ``[a, b]`` of axis ``d`` overlapping ``[lo, hi]``, clipped to the grid (a > b: none)."""

@@ -34,14 +34,16 @@ class Grid:
 
 def build_grid(points_world: np.ndarray, cell: float) -> Grid:
     """Index ``points_world (n, 3)`` on a grid of ``cell`` metres (grown if it would be too large)."""
+    from ._kernels import bounds
+
     if len(points_world) == 0:
         return Grid(np.zeros(3), cell, np.ones(3, np.int64), np.zeros(2, np.int64), np.zeros(0, np.int64))
-    origin = points_world.min(axis=0)
-    extent = points_world.max(axis=0) - origin
+    origin, top = bounds(points_world)
+    extent = top - origin
     while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS:
         cell *= 1.5
     ijk = np.floor((points_world - origin) / cell).astype(np.int64)
-    dims = ijk.max(axis=0) + 1
+    dims = np.floor(extent / cell).astype(np.int64) + 1  # = ijk.max(axis=0) + 1: floor is monotonic
     key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
     order = np.argsort(key, kind="stable").astype(np.int64)
     counts = np.bincount(key, minlength=int(np.prod(dims)))
@@ -53,8 +55,11 @@ def build_grid(points_world: np.ndarray, cell: float) -> Grid:
 def voxel_keys(points_world: np.ndarray, size: float) -> np.ndarray:
     """One int64 key per point: its voxel of edge ``size`` (m) on a grid from the points' minimum.
     Keys sort like the voxels' (i, j, k) rows."""
-    ijk = np.floor((points_world - points_world.min(axis=0)) / size).astype(np.int64)
-    dims = ijk.max(axis=0) + 1
+    from ._kernels import bounds
+
+    lo, hi = bounds(points_world)
+    ijk = np.floor((points_world - lo) / size).astype(np.int64)
+    dims = np.floor((hi - lo) / size).astype(np.int64) + 1
     return (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
 
 
@@ -103,6 +108,7 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
     ``benchmarks/bench_neighbours.py`` compares it with Open3D's KD-tree.
     """
     from . import _kernels
+    from ._kernels import bounds
 
     points_world = np.ascontiguousarray(points_world, dtype=float)
     n = len(points_world)
@@ -118,14 +124,14 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
     d2 = np.full((m, k), np.inf)
     if m == 0:
         return index, d2
-    lo = points_world.min(axis=0)
-    extent = float(np.max(points_world.max(axis=0) - lo))
+    lo, hi = bounds(points_world)
+    extent = float(np.max(hi - lo))
     cell = NEIGHBOUR_TRIAL_CELL
-    grid = _occupied_cells(points_world, lo, cell)
+    grid = _occupied_cells(points_world, lo, hi, cell)
     better = _neighbour_cell(n / len(grid[1]), cell, k, extent)
     if not 0.75 <= better / cell <= 1.33:
         cell = better
-        grid = _occupied_cells(points_world, lo, cell)
+        grid = _occupied_cells(points_world, lo, hi, cell)
     cell_ijk, cell_keys, cell_start, dims, order = grid
     in_cells = np.ascontiguousarray(points_world[order])
     _kernels.nearest_in_cells(in_cells, order, cell_ijk, cell_keys, cell_start, dims, cell, k, slot, index, d2)
@@ -147,11 +153,11 @@ def _neighbour_cell(per_cell: float, cell: float, k: int, extent: float) -> floa
     return float(np.clip(best, max(extent * 1e-5, 1e-6), 2.0 * extent + 1e-6))
 
 
-def _occupied_cells(points_world: np.ndarray, lo: np.ndarray, cell: float):
-    """The occupied cells of a grid of ``cell`` metres from ``lo``, in key order: ``(ijk (c, 3),
-    keys (c,), start (c + 1,), dims (3,), order (n,))``, with ``order`` the rows sorted by cell."""
+def _occupied_cells(points_world: np.ndarray, lo: np.ndarray, hi: np.ndarray, cell: float):
+    """The occupied cells of a grid of ``cell`` metres over the bounds ``lo, hi``, in key order:
+    ``(ijk (c, 3), keys (c,), start (c + 1,), dims (3,), order (n,))``, ``order`` the rows sorted by cell."""
     ijk = np.floor((points_world - lo) / cell).astype(np.int64)
-    dims = ijk.max(axis=0) + 1
+    dims = np.floor((hi - lo) / cell).astype(np.int64) + 1
     keys = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
     order = np.argsort(keys, kind="stable").astype(np.int64)
     sorted_keys = keys[order]
