@@ -633,6 +633,7 @@ def nearest_in_cells(points, rows, cell_ijk, cell_keys, cell_start, dims, cell, 
                             cz[m] = points[q, 2]
                             crow[m] = rows[q]
                             m += 1
+            last = r2  # the k-th squared distance of the cell's previous point
             for p in range(a, b):
                 row = slot[rows[p]]
                 if row < 0:
@@ -641,6 +642,34 @@ def nearest_in_cells(points, rows, cell_ijk, cell_keys, cell_start, dims, cell, 
                 for t in range(m):
                     dx, dy, dz = cx[t] - px, cy[t] - py, cz[t] - pz
                     d2[t] = dx * dx + dy * dy + dz * dz
+                # fast path: neighbours in a cell are about as far as the previous point's; if at
+                # least k candidates lie within 1.5 times its k-th squared distance, the k nearest
+                # are among them (the bound is kept within the guaranteed radius)
+                guess = min(r2, 1.5 * last)
+                few = 0
+                for t in range(m):
+                    close[few] = t
+                    few += d2[t] <= guess
+                if k <= few <= 3 * k:
+                    n_edge = 0
+                    for s in range(few):  # insertion into a sorted list of at most k
+                        t = close[s]
+                        dt, rt = d2[t], crow[t]
+                        if n_edge == k and not _before(dt, rt, edge_d2[k - 1], edge_row[k - 1]):
+                            continue
+                        u = min(n_edge, k - 1)
+                        while u > 0 and _before(dt, rt, edge_d2[u - 1], edge_row[u - 1]):
+                            edge_d2[u] = edge_d2[u - 1]
+                            edge_row[u] = edge_row[u - 1]
+                            u -= 1
+                        edge_d2[u] = dt
+                        edge_row[u] = rt
+                        n_edge = min(n_edge + 1, k)
+                    for s in range(k):
+                        out_index[row, s] = edge_row[s]
+                        out_d2[row, s] = edge_d2[s]
+                    last = edge_d2[k - 1]
+                    continue
                 near = 0
                 for t in range(m):  # the candidates within the radius, without branches
                     close[near] = t
@@ -686,6 +715,7 @@ def nearest_in_cells(points, rows, cell_ijk, cell_keys, cell_start, dims, cell, 
                         t -= 1
                     out_d2[row, t + 1] = bd
                     out_index[row, t + 1] = br
+                last = out_d2[row, k - 1]
 
 
 @njit(cache=True)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 MAX_CELLS = 4_000_000
+NEIGHBOUR_LEVELS = 4  # grids of nearest_neighbours, each twice as coarse, before the block search
 NEIGHBOUR_TRIAL_CELL = 0.005  # m: the first grid of nearest_neighbours, kept when the cloud's density suits it
 
 
@@ -104,7 +105,8 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
 
     Exact, like a KD-tree query: on a grid of occupied cells about 1.3 times the typical k-th
     neighbour distance, each point's k nearest within one cell of it are selected from the
-    3 x 3 x 3 block around it; the few rows that block does not settle search wider blocks.
+    3 x 3 x 3 block around it; the rows that block does not settle (sparse parts) are searched
+    again on grids twice as coarse, and the last few on wider blocks.
     ``benchmarks/bench_neighbours.py`` compares it with Open3D's KD-tree.
     """
     from . import _kernels
@@ -128,16 +130,24 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
     extent = float(np.max(hi - lo))
     cell = NEIGHBOUR_TRIAL_CELL
     grid = _occupied_cells(points_world, lo, hi, cell)
-    better = _neighbour_cell(n / len(grid[1]), cell, k, extent)
+    counts = np.diff(grid[2])
+    better = _neighbour_cell(float(counts @ counts) / n, cell, k, extent)  # the occupancy a typical point sees
     if not 0.75 <= better / cell <= 1.33:
         cell = better
         grid = _occupied_cells(points_world, lo, hi, cell)
-    cell_ijk, cell_keys, cell_start, dims, order = grid
-    in_cells = np.ascontiguousarray(points_world[order])
-    _kernels.nearest_in_cells(in_cells, order, cell_ijk, cell_keys, cell_start, dims, cell, k, slot, index, d2)
-    unsettled = index[:, 0] < 0
-    if unsettled.any():
-        todo = np.flatnonzero(unsettled) if rows is None else rows[unsettled]
+    for level in range(NEIGHBOUR_LEVELS):
+        if level:  # the rows left (sparse parts of the cloud) on a grid twice as coarse
+            cell *= 2.0
+            grid = _occupied_cells(points_world, lo, hi, cell)
+            slot = np.where(np.isin(slot, np.flatnonzero(index[:, 0] < 0)), slot, -1)
+        cell_ijk, cell_keys, cell_start, dims, order = grid
+        in_cells = np.ascontiguousarray(points_world[order])
+        _kernels.nearest_in_cells(in_cells, order, cell_ijk, cell_keys, cell_start, dims, cell, k, slot, index, d2)
+        left = int(np.sum(index[:, 0] < 0))
+        if left * 100 <= m:  # none or few left: no new grid for them
+            break
+    if left:  # the last few: blocks of 5^3, 9^3, ... cells around each
+        todo = np.flatnonzero(slot >= 0)[index[slot[slot >= 0], 0] < 0]
         position = np.empty(n, dtype=np.int64)
         position[order] = np.arange(n)
         _kernels.nearest_beyond(in_cells, order, position, cell_ijk, cell_keys, cell_start, dims, cell, k, todo, slot,
