@@ -122,8 +122,8 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
         slot = np.full(n, -1, dtype=np.int64)
         slot[rows] = np.arange(len(rows))
     m = n if rows is None else len(rows)
-    index = np.full((m, k), -1, dtype=np.int64)
-    d2 = np.full((m, k), np.inf)
+    index = np.empty((m, k), dtype=np.int64)  # the kernels write every row (or mark it -1 for the next)
+    d2 = np.empty((m, k))
     if m == 0:
         return index, d2
     lo, hi = bounds(points_world)
@@ -132,7 +132,7 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
     grid = _occupied_cells(points_world, lo, hi, cell)
     counts = np.diff(grid[2])
     better = _neighbour_cell(float(counts @ counts) / n, cell, k, extent)  # the occupancy a typical point sees
-    if not 0.75 <= better / cell <= 1.33:
+    if not 0.75 <= better / cell <= 1.33 and m * 100 > n:  # (a few rows: not worth a second grid)
         cell = better
         grid = _occupied_cells(points_world, lo, hi, cell)
     for level in range(NEIGHBOUR_LEVELS):
@@ -144,7 +144,7 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
         in_cells = np.ascontiguousarray(points_world[order])
         _kernels.nearest_in_cells(in_cells, order, cell_ijk, cell_keys, cell_start, dims, cell, k, slot, index, d2)
         left = int(np.sum(index[:, 0] < 0))
-        if left * 100 <= m:  # none or few left: no new grid for them
+        if left * 100 <= n:  # none or few left: no new grid for them
             break
     if left:  # the last few: blocks of 5^3, 9^3, ... cells around each
         todo = np.flatnonzero(slot >= 0)[index[slot[slot >= 0], 0] < 0]
