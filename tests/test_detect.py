@@ -315,6 +315,28 @@ def test_default_sampling_keeps_samples_apart_and_covers_every_point():
     assert 0.05 * len(points) < len(chosen) < 0.5 * len(points)
 
 
+def test_a_large_object_is_sampled_more_sparsely_and_a_small_one_is_not():
+    from scipy.spatial import cKDTree
+
+    from normalgrasp.sampling import SamplingParams
+
+    big, _ = scenes.box_surface((0.16, 0.21, 0.06), 0.001)  # a cracker box at 1 mm: ~7,000 samples at 2 mm
+    small, _ = scenes.box_surface((0.03, 0.03, 0.05), 0.001, centre=(0.3, 0.0, 0.0))  # ~1,300 samples
+    points = np.vstack([big, small])
+    objects = np.repeat([0, 1], [len(big), len(small)])
+    params = SamplingParams()
+    chosen = params.sample(points, np.random.default_rng(0), objects)
+    on_big, on_small = chosen[objects[chosen] == 0], chosen[objects[chosen] == 1]
+    assert 2500 < len(on_big) <= params.max_per_object
+    distance = cKDTree(points[on_big]).query(big)[0]
+    assert 0.0022 < distance.max() < 0.006  # a grown spacing (about 4.4 mm on all five faces), still covering the box
+    alone = params.sample(small, np.random.default_rng(5))
+    assert abs(len(on_small) - len(alone)) < 0.05 * len(alone)  # the small box keeps its 2 mm
+    assert cKDTree(points[on_small]).query(small)[0].max() <= params.spacing
+    unlimited = params.sample(points, np.random.default_rng(0))  # without object ids: no limit
+    assert np.sum(objects[unlimited] == 0) > 1.5 * params.max_per_object
+
+
 def test_best_first_is_the_head_of_the_full_ranking_ties_included():
     from normalgrasp.ranking import best_first, score_order
 

@@ -265,7 +265,7 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     rep.stage("completion", n_seen, len(points_world), method=completion.method if single_view else "none", added=len(added))
 
     region = np.flatnonzero(scene.object_mask)
-    chosen = region[config.sampling.sample(points_world[region], rng)]
+    chosen = region[config.sampling.sample(points_world[region], rng, object_ids[region])]
     samples_world = points_world[chosen]
     grid = build_grid(points_world, max(0.01, 0.5 * g.pad_width))
     mean_normals = desired_normals(grid, points_world, normals_world, samples_world, 0.5 * g.pad_width)

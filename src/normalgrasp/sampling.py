@@ -28,6 +28,10 @@ class SamplingParams:
     ``spacing`` (m) and every point of R_m within ``spacing`` of one (as farthest-point sampling
     stopped at that radius guarantees, at a fraction of its cost), at most ``max_samples``. The thesis instead sampled a
     fixed ratio, 19,200 per 243,292 input points: on dense clouds nearly every object point.
+    max_per_object : with ``samples = None``, an object that would get more samples than this
+    is sampled again with a spacing grown to give at most this many (the cheese-cracker box of
+    the real captures, seen at about 1.2 mm: about 2.7 mm), so that time stays bounded on large
+    objects; 0 disables.
     method : how an explicit ``samples`` count is drawn: 'fps' (exact farthest-point), 'voxel'
     (one point per voxel of a grid sized to give ``samples`` voxels), or 'auto' (exact while
     points x samples <= 3e8).
@@ -41,6 +45,7 @@ class SamplingParams:
     samples: "int | None" = None
     spacing: float = 0.002
     max_samples: int = 20_000
+    max_per_object: int = 3000
     method: str = "auto"
     widths: "tuple | None" = None
     rotations: int = 12
@@ -51,6 +56,8 @@ class SamplingParams:
 
         if self.samples is not None and self.samples < 1:
             raise ConfigError(f"sampling.samples must be >= 1, got {self.samples}")
+        if self.max_per_object < 0 or self.max_samples < 1:
+            raise ConfigError("sampling.max_per_object must be >= 0 (0: no limit) and max_samples >= 1")
         if not self.spacing > 0:
             raise ConfigError(f"sampling.spacing must be > 0 m, got {self.spacing}")
         if self.method not in METHODS:
@@ -70,20 +77,38 @@ class SamplingParams:
             widths = np.array([max_opening])
         return widths
 
-    def sample(self, points_world: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Sorted row indices of the samples among ``points_world (n, 3)`` (R_m's points)."""
+    def sample(self, points_world: np.ndarray, rng: np.random.Generator, objects: "np.ndarray | None" = None) -> np.ndarray:
+        """Sorted row indices of the samples among ``points_world (n, 3)`` (R_m's points).
+        ``objects (n,)``: the object of each point (-1: none), for ``max_per_object``."""
         if self.samples is not None:
             return sample_points(points_world, self.samples, self.method, rng)
-        from ._kernels import poisson_disk_indices
-
-        grid = build_grid(points_world, self.spacing)
-        origin, cell, dims, start, _ = grid.arrays()
-        # the kernel reads points_world as given, through the grid's order (not in cell order)
-        chosen = poisson_disk_indices(points_world, origin, cell, dims, start, grid.order,
-                                      rng.permutation(len(points_world)), self.spacing)
+        chosen = poisson_disk(points_world, self.spacing, rng)
+        if self.max_per_object and objects is not None:
+            counts = np.bincount(objects[chosen] + 1)
+            for obj in np.flatnonzero(counts[1:] > self.max_per_object):
+                members = np.flatnonzero(objects == obj)
+                spacing, again = self.spacing, chosen[objects[chosen] == obj]
+                grow = np.sqrt(len(again) / self.max_per_object)  # samples per area fall as the spacing squared
+                while len(again) > self.max_per_object:
+                    spacing *= grow
+                    again = members[poisson_disk(points_world[members], spacing, rng)]
+                    grow = 1.03
+                chosen = np.sort(np.concatenate([chosen[objects[chosen] != obj], again]))
         if len(chosen) > self.max_samples:
             chosen = np.sort(rng.choice(chosen, size=self.max_samples, replace=False))
         return chosen
+
+
+def poisson_disk(points_world: np.ndarray, spacing: float, rng: np.random.Generator) -> np.ndarray:
+    """Sorted rows of greedy Poisson-disk samples of ``points_world (n, 3)`` ``spacing`` (m)
+    apart, the points visited in a random order drawn from ``rng``."""
+    from ._kernels import poisson_disk_indices
+
+    grid = build_grid(points_world, spacing)
+    origin, cell, dims, start, _ = grid.arrays()
+    # the kernel reads points_world as given, through the grid's order (not in cell order)
+    return poisson_disk_indices(points_world, origin, cell, dims, start, grid.order,
+                                rng.permutation(len(points_world)), spacing)
 
 
 def sample_points(points_world: np.ndarray, count: int, method: str, rng: np.random.Generator) -> np.ndarray:
