@@ -817,6 +817,20 @@ def _eigenvector0(a00, a01, a02, a11, a12, a22, value):
 
 
 @njit(cache=True, inline="always")
+def _unit_pair(a, b):
+    """``(a, b)`` scaled to unit length without overflow, the larger entry made positive."""
+    if abs(a) >= abs(b):
+        b /= a
+        a = 1.0 / math.sqrt(1.0 + b * b)
+        b *= a
+    else:
+        a /= b
+        b = 1.0 / math.sqrt(1.0 + a * a)
+        a *= b
+    return a, b
+
+
+@njit(cache=True, inline="always")
 def _eigenvector1(a00, a01, a02, a11, a12, a22, w0, w1, w2, value):
     """Eigenvector for ``value`` orthogonal to the unit eigenvector ``w``: solved in the plane
     orthogonal to ``w`` (robust when two eigenvalues are close)."""
@@ -834,26 +848,11 @@ def _eigenvector1(a00, a01, a02, a11, a12, a22, w0, w1, w2, value):
     m11 = v0 * av0 + v1 * av1 + v2 * av2 - value
     if abs(m00) >= abs(m11):
         if max(abs(m00), abs(m01)) > 0.0:
-            if abs(m00) >= abs(m01):
-                m01 /= m00
-                m00 = 1.0 / math.sqrt(1.0 + m01 * m01)
-                m01 *= m00
-            else:
-                m00 /= m01
-                m01 = 1.0 / math.sqrt(1.0 + m00 * m00)
-                m00 *= m01
-            return m01 * u0 - m00 * v0, m01 * u1 - m00 * v1, m01 * u2 - m00 * v2
-        return u0, u1, u2
-    if max(abs(m11), abs(m01)) > 0.0:
-        if abs(m11) >= abs(m01):
-            m01 /= m11
-            m11 = 1.0 / math.sqrt(1.0 + m01 * m01)
-            m01 *= m11
-        else:
-            m11 /= m01
-            m01 = 1.0 / math.sqrt(1.0 + m11 * m11)
-            m11 *= m01
-        return m11 * u0 - m01 * v0, m11 * u1 - m01 * v1, m11 * u2 - m01 * v2
+            a, b = _unit_pair(m00, m01)
+            return b * u0 - a * v0, b * u1 - a * v1, b * u2 - a * v2
+    elif max(abs(m11), abs(m01)) > 0.0:
+        a, b = _unit_pair(m11, m01)
+        return a * u0 - b * v0, a * u1 - b * v1, a * u2 - b * v2
     return u0, u1, u2
 
 
