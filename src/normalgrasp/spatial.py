@@ -33,6 +33,15 @@ class Grid:
         return tuple(np.ascontiguousarray(a[self.order]) for a in arrays)
 
 
+def cell_keys(points_world: np.ndarray, lo: np.ndarray, hi: np.ndarray, cell: float):
+    """``(ijk (n, 3), dims (3,), keys (n,))``: each point's cell on a grid of ``cell`` metres from
+    ``lo`` over the bounds ``lo, hi`` of ``points_world (n, 3)``, and its int64 key, which sorts
+    like the (i, j, k) rows. ``dims = ijk.max(axis=0) + 1`` (floor is monotonic)."""
+    ijk = np.floor((points_world - lo) / cell).astype(np.int64)
+    dims = np.floor((hi - lo) / cell).astype(np.int64) + 1
+    return ijk, dims, (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+
+
 def build_grid(points_world: np.ndarray, cell: float) -> Grid:
     """Index ``points_world (n, 3)`` on a grid of ``cell`` metres (grown if it would be too large)."""
     from ._kernels import bounds
@@ -43,9 +52,7 @@ def build_grid(points_world: np.ndarray, cell: float) -> Grid:
     extent = top - origin
     while np.prod(np.floor(extent / cell) + 1) > MAX_CELLS:
         cell *= 1.5
-    ijk = np.floor((points_world - origin) / cell).astype(np.int64)
-    dims = np.floor(extent / cell).astype(np.int64) + 1  # = ijk.max(axis=0) + 1: floor is monotonic
-    key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    _, dims, key = cell_keys(points_world, origin, top, cell)
     order = np.argsort(key, kind="stable").astype(np.int64)
     counts = np.bincount(key, minlength=int(np.prod(dims)))
     start = np.zeros(len(counts) + 1, dtype=np.int64)
@@ -58,10 +65,7 @@ def voxel_keys(points_world: np.ndarray, size: float) -> np.ndarray:
     Keys sort like the voxels' (i, j, k) rows."""
     from ._kernels import bounds
 
-    lo, hi = bounds(points_world)
-    ijk = np.floor((points_world - lo) / size).astype(np.int64)
-    dims = np.floor((hi - lo) / size).astype(np.int64) + 1
-    return (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    return cell_keys(points_world, *bounds(points_world), size)[2]
 
 
 def voxel_means(points_world: np.ndarray, size: float, *values: np.ndarray):
@@ -139,19 +143,20 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
         if level:  # the rows left (sparse parts of the cloud) on a grid twice as coarse
             cell *= 2.0
             grid = _occupied_cells(points_world, lo, hi, cell)
-            slot = np.where(np.isin(slot, np.flatnonzero(index[:, 0] < 0)), slot, -1)
-        cell_ijk, cell_keys, cell_start, dims, order = grid
+            slot = np.where(pending, slot, -1)
+        occupied_ijk, occupied_keys, cell_start, dims, order = grid
         in_cells = np.ascontiguousarray(points_world[order])
-        _kernels.nearest_in_cells(in_cells, order, cell_ijk, cell_keys, cell_start, dims, cell, k, slot, index, d2)
-        left = int(np.sum(index[:, 0] < 0))
-        if left * 100 <= n:  # none or few left: no new grid for them
+        _kernels.nearest_in_cells(in_cells, order, occupied_ijk, occupied_keys, cell_start, dims, cell, k, slot,
+                                  index, d2)
+        pending = (slot >= 0) & (index[np.maximum(slot, 0), 0] < 0)  # caller rows not settled yet
+        if pending.sum() * 100 <= n:  # none or few left: no new grid for them
             break
-    if left:  # the last few: blocks of 5^3, 9^3, ... cells around each
-        todo = np.flatnonzero(slot >= 0)[index[slot[slot >= 0], 0] < 0]
+    if pending.any():  # the last few: blocks of 5^3, 9^3, ... cells around each
+        todo = np.flatnonzero(pending)
         position = np.empty(n, dtype=np.int64)
         position[order] = np.arange(n)
-        _kernels.nearest_beyond(in_cells, order, position, cell_ijk, cell_keys, cell_start, dims, cell, k, todo, slot,
-                                index, d2)
+        _kernels.nearest_beyond(in_cells, order, position, occupied_ijk, occupied_keys, cell_start, dims, cell, k, todo,
+                                slot, index, d2)
     return index, np.sqrt(d2)
 
 
@@ -166,9 +171,7 @@ def _neighbour_cell(per_cell: float, cell: float, k: int, extent: float) -> floa
 def _occupied_cells(points_world: np.ndarray, lo: np.ndarray, hi: np.ndarray, cell: float):
     """The occupied cells of a grid of ``cell`` metres over the bounds ``lo, hi``, in key order:
     ``(ijk (c, 3), keys (c,), start (c + 1,), dims (3,), order (n,))``, ``order`` the rows sorted by cell."""
-    ijk = np.floor((points_world - lo) / cell).astype(np.int64)
-    dims = np.floor((hi - lo) / cell).astype(np.int64) + 1
-    keys = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    ijk, dims, keys = cell_keys(points_world, lo, hi, cell)
     order = np.argsort(keys, kind="stable").astype(np.int64)
     sorted_keys = keys[order]
     first = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
