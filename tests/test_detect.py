@@ -7,8 +7,8 @@ import pytest
 from conftest import random_rigid
 
 from normalgrasp import detect, scenes
-from normalgrasp.collision import above_plane, count_points_in_hand, hand_boxes
-from normalgrasp.config import DetectorConfig
+from normalgrasp.collision import above_plane, clear_of_table, count_points_in_hand, hand_boxes
+from normalgrasp.config import DetectorConfig, load_config
 from normalgrasp.frames import grasps2world_from_axes
 from normalgrasp.io import make_cloud
 from normalgrasp.preprocess import Plane
@@ -71,14 +71,23 @@ def test_rigid_motion_moves_the_grasps(rng):
     points = points + rng.normal(0, 0.0003, points.shape)  # no exact ties for the samplers and ranking to break
     normals = normals + rng.normal(0, 0.05, normals.shape)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    config = DetectorConfig().replace(sampling={"method": "fps"})
-    a = detect(points, normals, config, viewpoint_world=VIEW)
     T = random_rigid(rng)
-    b = detect(points @ T[:3, :3].T + T[:3, 3], normals @ T[:3, :3].T, config, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
+    moved = points @ T[:3, :3].T + T[:3, 3], normals @ T[:3, :3].T
+    # without the robustness stage the ranking is exact
+    config = DetectorConfig().replace(sampling={"method": "fps"}, robustness={"perturbations": 0},
+                                      ranking={"spread_radius": 0.0})
+    a = detect(points, normals, config, viewpoint_world=VIEW)
+    b = detect(*moved, config, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
     assert len(a) == len(b) == 10
     assert np.allclose(a.scores, b.scores, atol=1e-6)
     assert np.allclose(a.widths, b.widths, atol=1e-6)
     assert np.allclose(T @ a.grasps2world, b.grasps2world, atol=1e-3)  # the RANSAC plane (up axis) differs in the last digits
+    # with it, the plane's last digits move a few perturbed pads across a point: robust scores agree to 1%
+    config = DetectorConfig().replace(sampling={"method": "fps"})
+    a = detect(points, normals, config, viewpoint_world=VIEW)
+    b = detect(*moved, config, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
+    assert np.allclose(a.robust_scores[:3], b.robust_scores[:3], atol=0.01)
+    assert np.allclose((T @ a.grasps2world[0])[:3, 3], b.grasps2world[0, :3, 3], atol=1e-3)
 
 
 def test_box_wider_than_opening_has_no_grasp_across_that_axis():
@@ -133,7 +142,10 @@ def test_gripper_presets_cap_the_width():
         result = box_result((0.05, 0.09, 0.10), config=DetectorConfig(gripper=g))
         assert len(result) > 0
         assert np.all(result.widths < g.max_opening)
-        assert np.all(np.abs(result.widths - 0.05) < 0.005)  # 9 cm is wider than both
+        # 9 cm is wider than both: every antipodal grasp closes across the 5 cm faces
+        assert np.abs(result.widths[0] - 0.05) < 0.005
+        antipodal = result.friction_cone >= 0.5
+        assert antipodal.sum() >= 3 and np.all(np.abs(result.widths[antipodal] - 0.05) < 0.005)
 
 
 @pytest.mark.parametrize("pad, rotations", [
@@ -170,7 +182,8 @@ def test_fast_path_agrees_with_reference(pad, rotations):
     centres, halves = hand_boxes(g, fast.widths, fast.openings, config.collision)
     counts = count_points_in_hand(points, grid, fast.grasps2world, centres, halves, 10**9)
     assert np.array_equal(counts, ref["hand_points"])
-    assert np.array_equal(above_plane(fast.grasps2world, centres, halves, table, config.collision.plane_clearance), ref["above_plane"])
+    assert np.array_equal(clear_of_table(fast.grasps2world, g, fast.widths, fast.openings, table, config.collision),
+                          ref["above_plane"])
 
 
 def test_exhaustive_and_lazy_collision_keep_the_same_grasps():
@@ -239,7 +252,7 @@ def test_occlusion_check_rejects_the_thesis_grasp_that_relies_on_the_unseen_back
     table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
     camera2world = scenes.look_at([-0.6, 0.0, 0.55], [0, 0, 0.1])  # sees the front (-x) face and the top
     points = scenes.render_depth([box, table], camera2world, noise_at_1m=0.001, rng=0)
-    thesis = DetectorConfig().replace(completion={"method": "none"}, collision={"max_occluded": 1.0})
+    thesis = load_config("thesis")
     a = detect(points, camera2world=camera2world, config=thesis)
     assert len(a) > 0
     # its far pad rests on the top face's far edge: where it would go, the camera saw the box's top instead
@@ -292,10 +305,12 @@ def test_two_touching_boxes_are_split_and_each_gets_grasps_with_no_cross_collisi
         assert len(set(on_tall[result.object_ids == obj].tolist())) == 1
     assert on_tall.any() and not on_tall.all()
     world = make_cloud(points, camera2world=camera2world).points_world
-    for pose, width, opening in zip(result.grasps2world, result.widths, result.openings):
+    world = world[world[:, 2] > 0.004]  # the boxes, not the table
+    for pose, width, opening, tall_one in zip(result.grasps2world, result.widths, result.openings, on_tall):
         assert abs(width - 0.06) < 0.006  # across a box, never across both
-        c, h = hand_boxes(config.gripper, np.array([width]), np.array([opening]), config.collision)
-        local = (world - pose[:3, 3]) @ pose[:3, :3]
+        c, h = hand_boxes(config.gripper, np.array([width]), np.array([opening]), config.collision, margins=False)
+        other = world[world[:, 1] < -0.002] if tall_one else world[world[:, 1] > 0.002]  # the other box's points
+        local = (other - pose[:3, 3]) @ pose[:3, :3]
         inside = sum(np.all(np.abs(local - c[0, b]) <= h[0, b], axis=1).sum() for b in range(3))
         assert inside <= config.collision.max_points
 

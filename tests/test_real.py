@@ -60,5 +60,6 @@ def test_cli_detect_reports_every_stage(name, tmp_path):
     assert main(["detect", str(REAL / name), "-o", str(out), "--quiet"]) == 0
     meta = json.loads(out.read_text())["meta"]
     stages = [s["stage"] for s in meta["stages"]]
-    assert stages == ["load", "preprocess", "normals", "segmentation", "completion", "sampling", "contacts", "collision", "ranking"]
+    assert stages == ["load", "preprocess", "normals", "segmentation", "completion", "sampling", "contacts", "collision",
+                      "robustness", "ranking"]
     assert all(s["seconds"] >= 0 for s in meta["stages"])

@@ -42,7 +42,7 @@ def _add_detect(sub):
     p.add_argument("-o", "--output", default="grasps.json", help="output file (default: grasps.json)")
     p.add_argument("--format", choices=("json", "graspnet"), default="json",
                    help="json (normalgrasp schema) or graspnet (GraspNet-1Billion GraspGroup .npy)")
-    p.add_argument("--gripper", default=None, help="preset (thesis, franka, robotiq-2f85) or a TOML file; default thesis")
+    p.add_argument("--gripper", default=None, help="preset (thesis, short, franka, robotiq-2f85) or a TOML file; default thesis")
     p.add_argument("--top", type=int, default=None, help="number of grasps to keep (default 10)")
     p.add_argument("--config", default=None, help="TOML file with per-stage parameters")
     p.add_argument("--camera-pose", default=None, help="4x4 camera2world transform (.npy, .json or text)")

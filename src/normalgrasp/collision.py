@@ -7,9 +7,17 @@ A candidate is rejected when more than ``max_points`` cloud points lie inside
 * either finger, swept from its open position (opening = contact width + clearance) in to
   its contact (so nothing stands between a finger and its contact, above or beside the pad),
 
-or when any of those boxes dips below the table plane plus ``plane_clearance``: the table's
+or when any of those boxes dips below the table plane plus its clearance: the table's
 points were removed, so the plane stands in for them (the thesis's plate grasps that went
 through the table, its Figure 4.9).
+
+Beyond the thesis, every box keeps a clearance margin from the cloud (``palm_margin`` for the
+palm, ``finger_margin`` beside and ahead of the finger bodies, ``pad_back_margin`` behind the
+pads): the boxes are grown by it before points are counted, and the palm also keeps
+``palm_margin`` from the table plane. A real arm misses its target by millimetres; a hand
+planned to pass a surface at 0.2 mm pushes the object. The thesis's three-point tolerance
+(``max_points``) stays, for sensor noise, counted inside the grown boxes. Zero margins are the
+thesis's rule.
 """
 
 from __future__ import annotations
@@ -33,6 +41,9 @@ class CollisionParams:
     moves) is within ``approach_cone`` rad of ``approach_axis`` (world frame), e.g. (0, 0, -1)
     and 0.8 for roughly top-down grasps; None keeps every direction. An approach from below the
     table is always rejected: the palm, extended back along the approach, must stay above it.
+    palm_margin : clearance (m) the palm keeps from every point and from the table plane.
+    finger_margin : clearance (m) beside (y) and ahead of (z) the finger bodies and pads.
+    pad_back_margin : clearance (m) behind the pads' backs (outward along the closing axis).
     max_occluded : on a single view, a pad whose contacts are all observed points must not sit
     where the camera's view was blocked by a surface in front of it (it would be inside the
     unseen object): above this fraction of the pad's volume hidden that way, the grasp is
@@ -46,13 +57,17 @@ class CollisionParams:
     approach_axis: "tuple | None" = None
     approach_cone: float = 3.1416
     max_occluded: float = 0.25
+    palm_margin: float = 0.005
+    finger_margin: float = 0.003
+    pad_back_margin: float = 0.003
 
     def __post_init__(self):
         from .errors import ConfigError
 
         if self.max_points < 0:
             raise ConfigError(f"collision.max_points must be >= 0, got {self.max_points}")
-        for name in ("approach_distance", "contact_tolerance"):
+        for name in ("approach_distance", "contact_tolerance", "plane_clearance", "palm_margin", "finger_margin",
+                     "pad_back_margin"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"collision.{name} must be >= 0 m, got {getattr(self, name)}")
         if self.approach_axis is not None:
@@ -91,8 +106,39 @@ def occluded_fraction(grasps2world: np.ndarray, widths: np.ndarray, gripper, fre
     return free_space.occluded(world.reshape(-1, 3), margin).reshape(len(widths), -1).mean(axis=1)
 
 
-def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams):
-    """Centres and half sizes ``(n, 3, 3)`` of the palm and the two swept fingers, gripper frame."""
+def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams, margins: bool = True):
+    """Centres and half sizes ``(n, 3, 3)`` of the palm and the two swept fingers, gripper frame,
+    grown by the clearance margins (``margins=False``: the hand itself)."""
+    centres, halves = _swept_boxes(gripper, widths, openings, params)
+    if margins:
+        palm, finger, back = params.palm_margin, params.finger_margin, params.pad_back_margin
+        halves[:, 0] += palm
+        # the fingers grow beside (y), ahead (z, the fingertips) and behind the pads (outward x);
+        # their inner faces stay at the contacts
+        halves[:, 1:, 0] += 0.5 * back
+        halves[:, 1:, 1] += finger
+        halves[:, 1:, 2] += 0.5 * finger
+        centres[:, 1, 0] -= 0.5 * back
+        centres[:, 2, 0] += 0.5 * back
+        centres[:, 1:, 2] += 0.5 * finger
+    return centres, halves
+
+
+def open_hand_boxes(gripper, openings: np.ndarray, params: CollisionParams):
+    """Centres and half sizes ``(n, 3, 3)`` of the palm (extended back along the approach) and the
+    two fingers held open at ``openings``, gripper frame, without margins: the hand on its way in."""
+    openings = np.asarray(openings, dtype=float)
+    centres, halves = _swept_boxes(gripper, openings - 2 * params.contact_tolerance, openings, params)
+    return centres, halves
+
+
+def plane_clearances(params: CollisionParams) -> np.ndarray:
+    """How far (m) above the table plane each of the boxes of :func:`hand_boxes` must stay:
+    the palm its margin (at least ``plane_clearance``), the fingers ``plane_clearance``."""
+    return np.array([max(params.plane_clearance, params.palm_margin), params.plane_clearance, params.plane_clearance])
+
+
+def _swept_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams):
     n = len(widths)
     t, ph = gripper.finger_thickness, gripper.pad_height
     palm = np.asarray(gripper.palm_size)
@@ -121,14 +167,22 @@ def boxes_world(grasps2world: np.ndarray, centres: np.ndarray):
     return centres @ grasps2world[:, :3, :3].transpose(0, 2, 1) + grasps2world[:, None, :3, 3]
 
 
-def above_plane(grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, plane, clearance: float) -> np.ndarray:
-    """True where every box's lowest corner is at least ``clearance`` above ``plane``."""
+def above_plane(grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, plane, clearance) -> np.ndarray:
+    """True where every box's lowest corner is at least ``clearance`` (m, one value or one per
+    box) above ``plane``."""
     if plane is None:
         return np.ones(len(grasps2world), dtype=bool)
     normal_local = np.einsum("nij,i->nj", grasps2world[:, :3, :3], plane.normal)  # plane normal in each gripper frame
     centre_height = plane.height(boxes_world(grasps2world, centres).reshape(-1, 3)).reshape(centres.shape[:2])
     lowest = centre_height - (halves @ np.abs(normal_local)[:, :, None])[:, :, 0]
     return np.all(lowest >= clearance, axis=1)
+
+
+def clear_of_table(grasps2world: np.ndarray, gripper, widths: np.ndarray, openings: np.ndarray, plane,
+                   params: CollisionParams) -> np.ndarray:
+    """True where the hand (its boxes without margins) keeps :func:`plane_clearances` from the table."""
+    centres, halves = hand_boxes(gripper, widths, openings, params, margins=False)
+    return above_plane(grasps2world, centres, halves, plane, plane_clearances(params))
 
 
 def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, limit: int,

@@ -7,7 +7,8 @@ This stage adds, for each object, its visible points turned 180 degrees about th
 through the centre of its footprint (normals turned with them), the symmetry completion of
 Bohg et al., "Mind the gap - robotic grasping under incomplete observation", ICRA 2011.
 
-Added points the camera could have seen are dropped: a point is kept only where the camera's
+Added points the camera could have seen are dropped, and so are added points within
+``seen_radius`` of a seen point of the object (that surface is known). Of the rest, a point is kept only where the camera's
 ray through it ends at an observed point no nearer than the added point (minus a margin), or
 ends nowhere (missing depth). What the camera saw to be empty stays empty.
 """
@@ -27,12 +28,16 @@ class CompletionParams:
     free_space_margin : an added point this much (m) in front of what the camera saw is dropped.
     angular_bin : angular size (rad) of the viewing-direction bins used for that test.
     voxel : the added points are thinned to one per voxel of this size (m): they are a guess,
-    and dense guesses only cost time."""
+    and dense guesses only cost time.
+    seen_radius : an added point this close (m) to a seen point of its object is dropped: that
+    part of the surface was seen, and a guessed layer just behind it would take the far pad's
+    contact off the real surface."""
 
     method: str = "symmetry"
     free_space_margin: float = 0.01
     angular_bin: float = 0.005
     voxel: float = 0.003
+    seen_radius: float = 0.006
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -53,7 +58,9 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
     The vertical axis stands at the centre of the object's footprint as seen from above. Across
     the line of sight that is well measured (the silhouette); along it the far side is hidden, so
     the centre is moved away from the camera as far as the free space allows (the turned points
-    must stay hidden), but no farther than would make the footprint as deep as it is wide.
+    must stay hidden), but no farther than would make the footprint as deep as it is wide, nor
+    so far that a gap opens between the seen points and their turned copy (a long object lying
+    across the view would otherwise get a phantom twin behind it, and grasps between the two).
     A far side guessed too far only widens the grasp; one guessed too near puts a finger inside.
     """
     empty = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64))
@@ -77,7 +84,9 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
         lo, hi = uv.min(axis=0), uv.max(axis=0)
         centre = 0.5 * (lo[0] + hi[0]) * e1 + 0.5 * (lo[1] + hi[1]) * e2
         m = n - 2 * (n - np.outer(n @ up, up))  # normals turned half a turn about the vertical
-        deepest = max(0.0, 0.5 * ((hi[1] - lo[1]) - (hi[0] - lo[0])))
+        # no deeper than wide, and no gap: the turned copy's nearest point may not lie beyond the
+        # farthest point seen (an object's hidden back joins its visible front)
+        deepest = min(max(0.0, 0.5 * ((hi[1] - lo[1]) - (hi[0] - lo[0]))), 0.5 * (hi[0] - lo[0]))
         best_q, best_keep = None, None
         for shift in np.arange(0.0, deepest + 1e-9, SHIFT_STEP) if deepest > 0 else [0.0]:
             q = _turn(p, centre + shift * e1, up)
@@ -87,6 +96,11 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
             elif 1.0 - keep.mean() > floor + MAX_EXTRA_SEEN:
                 break
             best_q, best_keep = q, keep
+        if params.seen_radius > 0 and best_keep.any():  # where the surface was seen, nothing is guessed
+            from scipy.spatial import cKDTree
+
+            far, _ = cKDTree(p).query(best_q[best_keep], distance_upper_bound=params.seen_radius)
+            best_keep[np.flatnonzero(best_keep)[np.isfinite(far)]] = False
         out_p.append(best_q[best_keep])
         out_n.append(m[best_keep])
         out_id.append(np.full(int(best_keep.sum()), obj))

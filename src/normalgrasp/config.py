@@ -2,7 +2,7 @@
 
 Defaults are written once, in the stage modules' dataclasses. A TOML file has one table per
 stage (``[preprocess]``, ``[normals]``, ``[segmentation]``, ``[completion]``, ``[sampling]``, ``[contacts]``, ``[collision]``,
-``[ranking]``) and an optional ``[gripper]`` table; unknown keys are refused by name.
+``[robustness]``, ``[ranking]``) and an optional ``[gripper]`` table; unknown keys are refused by name.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from .gripper import GripperGeometry, load_gripper
 from .normals import NormalParams
 from .preprocess import PreprocessParams
 from .ranking import RankingParams
+from .robustness import RobustnessParams
 from .sampling import SamplingParams
 from .segmentation import SegmentationParams
 
@@ -30,6 +31,7 @@ STAGES = {
     "sampling": SamplingParams,
     "contacts": ContactParams,
     "collision": CollisionParams,
+    "robustness": RobustnessParams,
     "ranking": RankingParams,
 }
 
@@ -46,6 +48,7 @@ class DetectorConfig:
     sampling: SamplingParams = field(default_factory=SamplingParams)
     contacts: ContactParams = field(default_factory=ContactParams)
     collision: CollisionParams = field(default_factory=CollisionParams)
+    robustness: RobustnessParams = field(default_factory=RobustnessParams)
     ranking: RankingParams = field(default_factory=RankingParams)
     seed: int = 0
 
@@ -84,14 +87,24 @@ def parse_toml(text: str, source: str) -> dict:
         raise ConfigError(f"{source}: not valid TOML ({exc})") from None
 
 
+PRESETS = ("thesis",)  # configurations shipped with the package (normalgrasp/configs/NAME.toml)
+
+
 def load_config(path: "str | Path | None" = None, gripper=None, **overrides) -> DetectorConfig:
-    """Read a TOML configuration file (or none) and apply a gripper and per-stage overrides."""
+    """Read a TOML configuration file or preset (``'thesis'``: the thesis's method with nothing
+    added, see ``normalgrasp/configs/thesis.toml``) and apply a gripper and per-stage overrides."""
     config = DetectorConfig()
     if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise ConfigError(f"config file '{path}' not found")
-        data = parse_toml(path.read_text(), str(path))
+        if str(path) in PRESETS:
+            from importlib import resources
+
+            text, path = resources.files("normalgrasp").joinpath(f"configs/{path}.toml").read_text(), Path(f"{path}.toml")
+        else:
+            path = Path(path)
+            if not path.is_file():
+                raise ConfigError(f"config file '{path}' not found (presets: {', '.join(PRESETS)})")
+            text = path.read_text()
+        data = parse_toml(text, str(path))
         unknown = sorted(set(data) - set(STAGES) - {"gripper", "seed"})
         if unknown:
             raise ConfigError(f"{path}: unknown section '{unknown[0]}' (known: {', '.join(sorted(STAGES))}, gripper, seed)")

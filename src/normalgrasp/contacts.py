@@ -36,13 +36,22 @@ class ContactParams:
     pregrasp_clearance : the opening before closing is the contact width plus twice this (m),
     capped by the gripper's maximum opening.
     completed_clearance : the same where a pad's contacts include points added by completion
-    (:mod:`normalgrasp.completion`), whose place is a guess."""
+    (:mod:`normalgrasp.completion`), whose place is a guess.
+    min_room : the opening must leave at least this much room (m) between each pad and its
+    contact: the opening is capped by the gripper, and a pad that grazes the surface on its way
+    in pushes the object. min_room_guessed : the same where a contact is guessed by completion,
+    whose far side may lie farther out than guessed.
+    discount_guessed : weigh guessed contacts as surfaces of unknown normal in the score (see
+    :func:`candidates_from_contacts`); False scores them as if seen (sessions 1-4)."""
 
     contact_depth: float = 0.003
     min_contact_width: float = 0.008
     min_contact_points: int = 3
     pregrasp_clearance: float = 0.01
     completed_clearance: float = 0.025
+    min_room: float = 0.003
+    min_room_guessed: float = 0.005
+    discount_guessed: bool = True
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -56,6 +65,8 @@ class ContactParams:
             )
         if self.min_contact_points < 1:
             raise ConfigError(f"contacts.min_contact_points must be >= 1, got {self.min_contact_points}")
+        if self.min_room < 0 or self.min_room_guessed < 0:
+            raise ConfigError("contacts.min_room and contacts.min_room_guessed must be >= 0 m")
         if self.pregrasp_clearance < 0:
             raise ConfigError(f"contacts.pregrasp_clearance must be >= 0 m, got {self.pregrasp_clearance}")
 
@@ -65,10 +76,12 @@ class Candidates:
     """Grasp candidates that closed on two contacts.
 
     widths : (n,) contact width, m; openings : (n,) pre-grasp opening, m; scores : (n,);
-    completed : (n,) bool, a pad touches points added by completion; shift : (n,) how far (m) the
-    grasp centre lies from the sample along the closing axis; sample, rotation, width_index : (n,)
-    int, where each came from. Poses are built on demand (:meth:`poses`): most candidates are
-    never looked at once the best are found.
+    completed : (n,) bool, a pad touches points added by completion; guessed_fraction : (n,) the
+    share of the contact points that completion added; shift : (n,) how far (m) the grasp centre
+    lies from the sample along the closing axis; sample, rotation, width_index : (n,) int, where
+    each came from; depth : (n,) how far (m) the hand is drawn back along its approach from the
+    centred pad (:func:`normalgrasp.sampling.depth_variants`). Poses are built on demand
+    (:meth:`poses`): most candidates are never looked at once the best are found.
     """
 
     widths: np.ndarray
@@ -79,6 +92,8 @@ class Candidates:
     sample: np.ndarray
     rotation: np.ndarray
     width_index: np.ndarray
+    depth: np.ndarray
+    guessed_fraction: np.ndarray
     frames: tuple = ()  # (samples_world, x, u, v, rotations), shared by every candidate
 
     def __len__(self) -> int:
@@ -88,13 +103,32 @@ class Candidates:
         fields = [f for f in self.__dataclass_fields__ if f != "frames"]
         return Candidates(*(getattr(self, f)[index] for f in fields), frames=self.frames)
 
+    def concat(self, other: "Candidates") -> "Candidates":
+        """These candidates followed by ``other`` (built on the same frames)."""
+        fields = [f for f in self.__dataclass_fields__ if f != "frames"]
+        return Candidates(*(np.concatenate([getattr(self, f), getattr(other, f)]) for f in fields), frames=self.frames)
+
+    def sample_points(self, index=None) -> np.ndarray:
+        """Where each candidate's left pad starts closing, ``(m, 3)`` world: its sample, drawn back
+        by ``depth`` along the approach."""
+        samples_world, x, u, v, rotations = self.frames
+        index = np.arange(len(self)) if index is None else np.asarray(index)
+        i = self.sample[index]
+        _, approach = rotation_basis(u[i], v[i], rotations, self.rotation[index])
+        return samples_world[i] - self.depth[index][:, None] * approach
+
     def poses(self, index=None) -> np.ndarray:
         """gripper2world ``(m, 4, 4)`` of the candidates ``index`` (default all)."""
         samples_world, x, u, v, rotations = self.frames
         index = np.arange(len(self)) if index is None else np.asarray(index)
         i, j = self.sample[index], self.rotation[index]
         _, approach = rotation_basis(u[i], v[i], rotations, j)
-        return grasps2world_from_axes(samples_world[i] + self.shift[index][:, None] * x[i], x[i], approach)
+        centre = samples_world[i] + self.shift[index][:, None] * x[i] - self.depth[index][:, None] * approach
+        return grasps2world_from_axes(centre, x[i], approach)
+
+    def room(self) -> np.ndarray:
+        """``(n,)`` room (m) between each pad, at the opening, and its contact."""
+        return 0.5 * (self.openings - self.widths)
 
     @property
     def grasps2world(self) -> np.ndarray:
@@ -129,17 +163,60 @@ def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, wid
 
 
 def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, gripper, params: ContactParams,
-                             rotations: int, n_virtual=None) -> Candidates:
-    """Poses of the candidates with status 0, centred between their contacts."""
+                             rotations: int, n_virtual=None, n_left=None, n_right=None) -> Candidates:
+    """Poses of the candidates with status 0, centred between their contacts.
+
+    Where completion's points are among the contacts, the score counts them as what they are, a
+    guess. Samples are seen points, so the guessed points are the right pad's; the share of its
+    contacts that were added, halved (each pad weighs half the score), is ``f``, and it weighs
+    the similarity of a surface whose normal is unknown but faces the pad (uniform over that
+    half sphere: ``1 - 1/e``): ``score = (1 - f) score + f (1 - 1/e)``. A mirrored normal matches its mirror image by
+    construction; without this a grasp resting on guessed points reads about 0.99.
+    """
     flat = np.flatnonzero(status.ravel() == 0)  # one flat index: cheaper than three
     lo, hi = s_min.ravel()[flat], s_max.ravel()[flat]
     i, jk = np.divmod(flat, status.shape[1] * status.shape[2])
     j, k = np.divmod(jk, status.shape[2])
     widths = hi - lo
-    guessed = np.zeros(len(flat), bool) if n_virtual is None else n_virtual.ravel()[flat] > 0
+    scores = score.ravel()[flat]
+    fraction = np.zeros(len(flat))
+    if n_virtual is not None:
+        added = n_virtual.ravel()[flat].astype(float)
+        if n_right is not None:  # the left pad starts at a seen sample: the guessed points are the right pad's
+            fraction = 0.5 * np.minimum(1.0, added / np.maximum(1, n_right.ravel()[flat]))
+        else:
+            fraction = (added > 0).astype(float)
+        if params.discount_guessed:
+            scores = (1.0 - fraction) * scores + fraction * UNKNOWN_SIMILARITY
+    guessed = fraction > 0
     clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
     openings = np.minimum(widths + 2 * clearance, gripper.max_opening)
-    return Candidates(widths, openings, score.ravel()[flat], guessed, 0.5 * (lo + hi), i, j, k,
+    return Candidates(widths, openings, scores, guessed, 0.5 * (lo + hi), i, j, k, np.zeros(len(flat)), fraction,
+                      frames=(samples_world, x, u, v, rotations))
+
+
+UNKNOWN_SIMILARITY = 1.0 - np.exp(-1.0)  # mean of exp(-(1 + cos t)) over the half sphere facing the pad
+
+
+def close_at_depths(points_world, normals_world, grid, samples_world, x, u, v, widths, gripper, params: ContactParams,
+                    rotations: int, sample, rotation, depth, virtual=None) -> Candidates:
+    """Close the fingers of the pairs (``sample``, ``rotation``) with the hand drawn back by
+    ``depth`` (m) along the approach; the candidates refer to the original samples and rotations."""
+    none = Candidates(*(np.zeros(0, t) for t in (float, float, float, bool, float, np.int64, np.int64, np.int64, float,
+                                                 float)), frames=(samples_world, x, u, v, rotations))
+    if not len(sample):
+        return none
+    y, z = rotation_basis(u[sample], v[sample], rotations, rotation)
+    starts = np.ascontiguousarray(samples_world[sample] - depth[:, None] * z)
+    xs = np.ascontiguousarray(x[sample])
+    status, s_min, s_max, score, n_left, n_right, n_virtual = close_fingers(
+        points_world, normals_world, grid, starts, xs, np.ascontiguousarray(y), np.ascontiguousarray(z), widths,
+        gripper, params, 1, virtual)
+    pseudo = candidates_from_contacts(status, s_min, s_max, score, starts, xs, y, z, gripper, params, 1, n_virtual,
+                                      n_left, n_right)
+    rows = pseudo.sample
+    return Candidates(pseudo.widths, pseudo.openings, pseudo.scores, pseudo.completed, pseudo.shift, sample[rows],
+                      rotation[rows], pseudo.width_index, depth[rows], pseudo.guessed_fraction,
                       frames=(samples_world, x, u, v, rotations))
 
 

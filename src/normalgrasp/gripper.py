@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-PRESETS = ("thesis", "franka", "robotiq-2f85")
+PRESETS = ("thesis", "short", "franka", "robotiq-2f85")
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ class GripperGeometry:
 
 
 def load_gripper(spec: "str | Path | GripperGeometry | None" = None) -> GripperGeometry:
-    """A gripper from a preset name (``thesis``, ``franka``, ``robotiq-2f85``) or a TOML file.
+    """A gripper from a preset name (``thesis``, ``short``, ``franka``, ``robotiq-2f85``) or a TOML file.
 
     The TOML file holds the fields of :class:`GripperGeometry` at top level (metres).
     """

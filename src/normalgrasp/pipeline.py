@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -10,7 +11,7 @@ import numpy as np
 
 from . import __version__
 from .collision import (
-    above_plane,
+    clear_of_table,
     count_points_in_hand,
     hand_boxes,
     occluded_fraction,
@@ -18,14 +19,15 @@ from .collision import (
 )
 from .completion import FreeSpace, complete
 from .config import DetectorConfig
-from .contacts import STATUS, candidates_from_contacts, close_fingers, close_one
+from .contacts import STATUS, candidates_from_contacts, close_at_depths, close_fingers, close_one
 from .errors import InputError
 from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals
 from .preprocess import preprocess
-from .ranking import band, select, select_per_object
-from .sampling import candidate_frames, desired_normals, level, level_duplicates
+from .ranking import alike, band, duplicates_of, select, select_per_object, separations, spread
+from .robustness import evaluate as evaluate_robustness
+from .sampling import candidate_frames, depth_variants, desired_normals, level, level_duplicates
 from .segmentation import split_touching
 from .spatial import build_grid, thinned
 
@@ -50,6 +52,11 @@ class GraspResult:
     object_ids : (k,) object cluster each grasp is on
     reason : why there is no grasp, or None
     report : one dict per stage: seconds, counts in and out
+    robustness : (k,) fraction of poses perturbed by a few mm and degrees that still hold
+    robust_scores : (k,) mean score over those poses (0 where one does not hold): the ranking key
+    guessed_contacts : (k,) bool, a pad's contacts include points guessed by completion
+    friction_cone : (k,) of the perturbed poses that hold, the fraction whose contacts are
+        antipodal within the pads' friction cone (NaN without the robustness stage)
     """
 
     grasps2world: np.ndarray
@@ -65,9 +72,39 @@ class GraspResult:
     plane: list | None = None
     camera_position_world: np.ndarray | None = None
     rejected: dict = field(default_factory=dict)
+    robustness: "np.ndarray | None" = None
+    robust_scores: "np.ndarray | None" = None
+    guessed_contacts: "np.ndarray | None" = None
+    friction_cone: "np.ndarray | None" = None
+
+    def __post_init__(self):
+        k = len(self.scores)
+        if self.robustness is None:
+            self.robustness = np.ones(k)
+        if self.robust_scores is None:
+            self.robust_scores = np.asarray(self.scores, dtype=float).copy()
+        if self.guessed_contacts is None:
+            self.guessed_contacts = np.zeros(k, bool)
+        if self.friction_cone is None:
+            self.friction_cone = np.full(k, np.nan)
 
     def __len__(self) -> int:
         return len(self.scores)
+
+    @property
+    def separations(self) -> np.ndarray:
+        """``(k,)`` distance (m) from each grasp centre to the nearest better-ranked one (inf for rank 1)."""
+        return separations(self.grasps2world)
+
+    @property
+    def confidences(self) -> np.ndarray:
+        """``(k,)`` the benchmark's observed success rate of grasps like each one (:mod:`normalgrasp.confidence`)."""
+        from .confidence import predict
+
+        if not len(self):
+            return np.zeros(0)
+        return predict(self.scores, self.robustness, self.guessed_contacts, self.widths, self.openings,
+                       self.config.gripper.max_opening)
 
     @property
     def bands(self) -> list:
@@ -79,6 +116,7 @@ class GraspResult:
 
     def to_dict(self, timing: bool = True) -> dict:
         quats = quaternion_wxyz_from_matrix(self.grasps2world[:, :3, :3]) if len(self) else np.zeros((0, 4))
+        confidences, gaps = self.confidences, self.separations
         grasps = []
         for r in range(len(self)):
             T = self.grasps2world[r]
@@ -86,6 +124,12 @@ class GraspResult:
                 "rank": r + 1,
                 "score": _f(self.scores[r]),
                 "band": band(self.scores[r]),
+                "robustness": _f(self.robustness[r]),
+                "robust_score": _f(self.robust_scores[r]),
+                "confidence": _f(confidences[r]),
+                "guessed_contacts": bool(self.guessed_contacts[r]),
+                "friction_cone": None if np.isnan(self.friction_cone[r]) else _f(self.friction_cone[r]),
+                "separation": None if not np.isfinite(gaps[r]) else _f(gaps[r]),
                 "width": _f(self.widths[r]),
                 "opening": _f(self.openings[r]),
                 "position": _fl(T[:3, 3]),
@@ -256,7 +300,7 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     completion = config.completion
     single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
     free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, completion) if single_view else None
-    added, added_normals, _ = complete(points_world, normals_world, object_ids, scene.plane,
+    added, added_normals, added_ids = complete(points_world, normals_world, object_ids, scene.plane,
                                        free_space, completion)
     n_seen = len(points_world)
     if len(added):
@@ -283,13 +327,23 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
               widths=[float(w) for w in widths])
 
     virtual = np.arange(len(points_world)) >= n_seen
-    status, s_min, s_max, score, _, _, n_virtual = close_fingers(points_world, normals_world, grid, samples_world, x, u, v,
-                                                                widths, g, config.contacts, config.sampling.rotations, virtual)
+    rotations = config.sampling.rotations
+    status, s_min, s_max, score, n_left, n_right, n_virtual = close_fingers(
+        points_world, normals_world, grid, samples_world, x, u, v, widths, g, config.contacts, rotations, virtual)
     cands = candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, g, config.contacts,
-                                     config.sampling.rotations, n_virtual)
+                                     rotations, n_virtual, n_left, n_right)
+    deeper = (depth_variants(samples_world, x, u, v, rotations, scene.plane, g, config.collision.plane_clearance,
+                             config.contacts.contact_depth) if config.sampling.search_depth else ([],) * 3)
+    if len(deeper[0]):
+        cands = cands.concat(close_at_depths(points_world, normals_world, grid, samples_world, x, u, v, widths, g,
+                                             config.contacts, rotations, *deeper, virtual))
     numbers = np.bincount(status.ravel(), minlength=len(STATUS))
     rejected_by = {STATUS[c]: int(n) for c, n in enumerate(numbers) if c != 0 and n}
-    rep.stage("contacts", n_candidates, len(cands), rejected=rejected_by)
+    roomy = cands.room() >= np.where(cands.completed, config.contacts.min_room_guessed, config.contacts.min_room)
+    if not roomy.all():
+        rejected_by["too little room between a pad and its contact"] = int((~roomy).sum())
+        cands = cands.take(np.flatnonzero(roomy))
+    rep.stage("contacts", n_candidates, len(cands), rejected=rejected_by, depth_variants=len(deeper[0]))
     if not len(cands):
         top = max(rejected_by, key=rejected_by.get)
         return empty(f"contacts: no candidate closed on two contacts (most common: {top})", plane)
@@ -304,7 +358,7 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         poses = cands.poses(idx)
         centres, halves = hand_boxes(g, cands.widths[idx], cands.openings[idx], p)
         why = np.zeros(len(idx), dtype=np.int8)
-        why[~above_plane(poses, centres, halves, scene.plane, p.plane_clearance)] = 1
+        why[~clear_of_table(poses, g, cands.widths[idx], cands.openings[idx], scene.plane, p)] = 1
         why[(why == 0) & ~within_cone(poses, p)] = 2
         if check_view:
             seen = np.flatnonzero((why == 0) & ~cands.completed[idx])
@@ -327,17 +381,37 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         evaluate_fn = lambda idx: (free_all[idx], poses_all[idx])
     else:
         evaluate_fn = evaluate
+    # a pool of the best collision-free candidates, spread over the object, for the robustness stage
+    pool = dataclasses.replace(config.ranking, top_k=max(config.robustness.candidates, config.ranking.top_k))
+    radius = config.ranking.spread_radius
+    radius = max(g.pad_width, g.pad_height) if radius is None else radius
+    unlike = lambda poses, kept: (alike(poses, kept, radius, config.ranking.spread_angle)  # noqa: E731
+                                  | duplicates_of(poses, kept, config.ranking))
     if config.ranking.per_object:
         groups = object_ids[chosen[cands.sample]]
-        kept, kept_poses, checked = select_per_object(cands.scores, evaluate_fn, config.ranking, groups)
+        kept, kept_poses, checked = select_per_object(cands.scores, evaluate_fn, pool, groups, unlike)
     else:
-        kept, kept_poses, checked = select(cands.scores, evaluate_fn, config.ranking)
+        kept, kept_poses, checked = select(cands.scores, evaluate_fn, pool, unlike)
     if p.exhaustive:
         checked = np.arange(len(cands))
     tally = np.bincount(verdict[checked], minlength=len(VERDICTS))
     n_free = int(tally[0])
     rep.stage("collision", len(checked), n_free, unchecked=int(len(cands) - len(checked)),
               **{VERDICTS[v].replace(" ", "_"): int(tally[v]) for v in range(1, len(VERDICTS))})
+    robust, robust_scores, cone = evaluate_robustness(points_world, normals_world, virtual,
+                                                np.concatenate([object_ids, added_ids]), grid, kept_poses,
+                                                cands.openings[kept], object_ids[chosen[cands.sample[kept]]], g,
+                                                config.contacts, p, scene.plane, config.robustness, config.seed,
+                                                points_in_cells)
+    if robust_scores is None:
+        robust_scores = cands.scores[kept]
+    rep.stage("robustness", len(kept), int((robust > 0).sum()), perturbations=config.robustness.perturbations)
+    groups_kept = object_ids[chosen[cands.sample[kept]]] if config.ranking.per_object else None
+    steady = np.flatnonzero(robust >= config.robustness.min_robustness)
+    final = steady[spread(kept_poses[steady], robust_scores[steady], config.ranking, radius,
+                          None if groups_kept is None else groups_kept[steady])]
+    n_pool = len(kept)
+    kept, kept_poses, robust, robust_scores, cone = (a[final] for a in (kept, kept_poses, robust, robust_scores, cone))
     rep.stage("ranking", n_free, len(kept))
 
     rejected_idx = checked[verdict[checked] > 0][:REJECTED_KEPT]
@@ -347,22 +421,30 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         "reasons": [VERDICTS[v] for v in verdict[rejected_idx]],
     }
     if not len(kept):
-        reason = ("collision: every candidate that closed on two contacts hits the table or the cloud"
-                  if n_free == 0 else f"ranking: no grasp scores at least {config.ranking.min_score}")
+        if n_free == 0:
+            reason = "collision: every candidate that closed on two contacts hits the table or the cloud"
+        elif n_pool:
+            reason = (f"robustness: no grasp holds under {100 * config.robustness.min_robustness:.0f}% of poses "
+                      f"{1000 * config.robustness.translation:.0f} mm and "
+                      f"{np.degrees(config.robustness.rotation):.0f} deg off")
+        else:
+            reason = f"ranking: no grasp scores at least {config.ranking.min_score}"
         res = empty(reason, plane)
         res.rejected = result_rejected
         return res
     best = cands.take(kept)
+    starts = best.sample_points()
     contacts_world = np.zeros((len(kept), 2, 3))
     for r in range(len(kept)):
         T = kept_poses[r]
-        sample = samples_world[best.sample[r]]
-        _, _, _, left, right = close_one(points_world, sample, T[:3, 0], T[:3, 1], T[:3, 2],
+        _, _, _, left, right = close_one(points_world, starts[r], T[:3, 0], T[:3, 1], T[:3, 2],
                                          widths[best.width_index[r]], g, config.contacts)
         contacts_world[r] = [points_world[left].mean(axis=0), points_world[right].mean(axis=0)]
     return GraspResult(kept_poses, best.widths, best.openings, best.scores, contacts_world,
                        np.maximum(object_ids[chosen[best.sample]], 0), None, rep.stages, config,
-                       cloud.source, plane, cloud.camera_position_world, result_rejected)
+                       cloud.source, plane, cloud.camera_position_world, result_rejected,
+                       robustness=robust, robust_scores=robust_scores, guessed_contacts=best.completed,
+                       friction_cone=cone)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -22,13 +22,20 @@ class RankingParams:
     dedupe_distance (m) and dedupe_angle (rad): a grasp whose centre and orientation are both
     this close to a better kept grasp is a duplicate (a pose turned 180 degrees about its
     approach axis is the same grasp).
-    per_object : keep ``top_k`` grasps for each object on the table instead of ``top_k`` in all."""
+    per_object : keep ``top_k`` grasps for each object on the table instead of ``top_k`` in all.
+    spread_radius (m, None: the pad's larger side) and spread_angle (rad): after the robust
+    re-ranking, a grasp whose centre lies within ``spread_radius`` of a better one and whose
+    closing axis is within ``spread_angle`` of that one's (either sign) touches the object in
+    nearly the same places and is left out, so that the top k are alternatives a robot can fall
+    back on, not the same grasp ten times (0 keeps them)."""
 
     top_k: int = 10
     per_object: bool = False
     min_score: float = 0.0
     dedupe_distance: float = 0.01
     dedupe_angle: float = 0.2618
+    spread_radius: "float | None" = None
+    spread_angle: float = 0.5236
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -37,6 +44,8 @@ class RankingParams:
             raise ConfigError(f"ranking.top_k must be >= 1, got {self.top_k}")
         if self.dedupe_distance < 0 or self.dedupe_angle < 0:
             raise ConfigError("ranking.dedupe_distance and dedupe_angle must be >= 0")
+        if (self.spread_radius is not None and self.spread_radius < 0) or self.spread_angle < 0:
+            raise ConfigError("ranking.spread_radius (m) and spread_angle (rad) must be >= 0")
 
 
 def band(score: float) -> str:
@@ -78,12 +87,22 @@ def duplicates_of(grasps2world: np.ndarray, kept2world: np.ndarray, params: Rank
     return np.any((d < params.dedupe_distance) & (angle < params.dedupe_angle), axis=1)
 
 
-def select_per_object(scores, evaluate, params: RankingParams, groups: np.ndarray):
+def alike(grasps2world: np.ndarray, kept2world: np.ndarray, radius: float, angle: float) -> np.ndarray:
+    """``(n,)`` True where a grasp's centre lies within ``radius`` (m) of one of ``kept2world`` and
+    its closing axis within ``angle`` (rad, either sign) of that one's: the same contacts, nearly."""
+    if len(kept2world) == 0 or len(grasps2world) == 0 or radius <= 0:
+        return np.zeros(len(grasps2world), dtype=bool)
+    near = np.linalg.norm(grasps2world[:, None, :3, 3] - kept2world[None, :, :3, 3], axis=2) < radius
+    same_axis = np.abs(grasps2world[:, :3, 0] @ kept2world[:, :3, 0].T) >= np.cos(angle)
+    return np.any(near & same_axis, axis=1)
+
+
+def select_per_object(scores, evaluate, params: RankingParams, groups: np.ndarray, duplicate=None):
     """:func:`select` within each group (object) of candidates; kept grasps in descending score."""
     kept, poses, checked = [], [], []
     for g in np.unique(groups):
         members = np.flatnonzero(groups == g)
-        k, p, c = select(scores[members], lambda idx: evaluate(members[idx]), params)
+        k, p, c = select(scores[members], lambda idx: evaluate(members[idx]), params, duplicate)
         kept.append(members[k])
         poses.append(p)
         checked.append(members[c])
@@ -92,9 +111,10 @@ def select_per_object(scores, evaluate, params: RankingParams, groups: np.ndarra
     return kept[order], poses[order], np.concatenate(checked)
 
 
-def select(scores: np.ndarray, evaluate, params: RankingParams):
+def select(scores: np.ndarray, evaluate, params: RankingParams, duplicate=None):
     """Walk the candidates best first, keeping those that ``evaluate(indices) -> (free mask, poses
     (m, 4, 4))`` accepts and that duplicate no kept grasp, until ``top_k`` are kept.
+    ``duplicate(poses, kept_poses) -> (m,) bool`` (default :func:`duplicates_of` with ``params``).
 
     Returns ``(kept, kept_poses, checked)``: the kept indices in rank order, their poses, and the
     indices that were evaluated (lazy checking stops once ``top_k`` are kept).
@@ -104,6 +124,8 @@ def select(scores: np.ndarray, evaluate, params: RankingParams):
     kept: list[int] = []
     kept_poses = np.zeros((0, 4, 4))
     checked = []
+    if duplicate is None:
+        duplicate = lambda poses, kept: duplicates_of(poses, kept, params)  # noqa: E731
     pos, batch = 0, 256
     while len(kept) < params.top_k:
         if pos + batch > len(order) and not complete:
@@ -118,12 +140,37 @@ def select(scores: np.ndarray, evaluate, params: RankingParams):
         free, poses = evaluate(idx)
         checked.append(idx)
         cand, cand_poses = idx[free], poses[free]
-        new = ~duplicates_of(cand_poses, kept_poses, params)
+        new = ~duplicate(cand_poses, kept_poses)
         for c, pose in zip(cand[new], cand_poses[new]):
-            if not duplicates_of(pose[None], kept_poses, params)[0]:
+            if not duplicate(pose[None], kept_poses)[0]:
                 kept.append(int(c))
                 kept_poses = np.concatenate([kept_poses, pose[None]])
                 if len(kept) == params.top_k:
                     break
     checked_idx = np.concatenate(checked) if checked else np.zeros(0, np.int64)
     return np.array(kept, dtype=np.int64), kept_poses, checked_idx
+
+
+def spread(grasps2world: np.ndarray, keys: np.ndarray, params: RankingParams, radius: float,
+           groups: "np.ndarray | None" = None) -> np.ndarray:
+    """Indices of the grasps to return, best ``keys`` first: ``top_k`` in all (or per group), none
+    :func:`alike` a better one kept (``radius``, ``spread_angle``)."""
+    groups = np.zeros(len(keys), np.int64) if groups is None else np.asarray(groups)
+    kept: list[int] = []
+    for i in score_order(keys):
+        mine = [k for k in kept if groups[k] == groups[i]]
+        if len(mine) >= params.top_k or (not params.per_object and len(kept) >= params.top_k):
+            continue
+        if not alike(grasps2world[i][None], grasps2world[mine], radius, params.spread_angle)[0]:
+            kept.append(int(i))
+    kept_idx = np.array(kept, dtype=np.int64)
+    return kept_idx[score_order(keys[kept_idx])] if len(kept_idx) else kept_idx
+
+
+def separations(grasps2world: np.ndarray) -> np.ndarray:
+    """``(k,)`` distance (m) from each grasp centre to the nearest better-ranked one (inf for the first)."""
+    centres = grasps2world[:, :3, 3]
+    out = np.full(len(centres), np.inf)
+    for r in range(1, len(centres)):
+        out[r] = np.min(np.linalg.norm(centres[:r] - centres[r], axis=1))
+    return out

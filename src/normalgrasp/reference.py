@@ -11,7 +11,7 @@ import itertools
 
 import numpy as np
 
-from .collision import hand_boxes
+from .collision import hand_boxes, plane_clearances
 from .contacts import close_one
 from .frames import grasps2world_from_axes
 from .scoring import grasp_score
@@ -56,21 +56,24 @@ def evaluate(points_world, normals_world, samples_world, x, u, v, widths, grippe
             pose = grasps2world_from_axes(samples_world[i] + 0.5 * (lo + hi) * x[i], x[i], z)[0]
             score = grasp_score(normals_world[left], normals_world[right], x[i])
             centres, halves = hand_boxes(gripper, np.array([width]), np.array([opening]), collision_params)
+            bare_centres, bare_halves = hand_boxes(gripper, np.array([width]), np.array([opening]), collision_params,
+                                                   margins=False)
             local = (points_world - pose[:3, 3]) @ pose[:3, :3]
-            inside = np.zeros(len(points_world), dtype=bool)
-            lowest = np.inf
+            inside = 0  # a point counts once per box it is in (the grown boxes overlap), as in the kernel
+            clear = True
             for c, h in zip(centres[0], halves[0]):
-                inside |= np.all(np.abs(local - c) <= h, axis=1)
+                inside += int(np.all(np.abs(local - c) <= h, axis=1).sum())
+            for c, h, need in zip(bare_centres[0], bare_halves[0], plane_clearances(collision_params)):
                 if plane is not None:
                     corners_world = box_corners(c, h) @ pose[:3, :3].T + pose[:3, 3]
-                    lowest = min(lowest, plane.height(corners_world).min())
+                    clear &= bool(plane.height(corners_world).min() >= need)
             out["index"].append((i, j, k))
             out["grasps2world"].append(pose)
             out["widths"].append(width)
             out["openings"].append(opening)
             out["scores"].append(score)
-            out["hand_points"].append(int(inside.sum()))
-            out["above_plane"].append(bool(lowest >= collision_params.plane_clearance))
+            out["hand_points"].append(inside)
+            out["above_plane"].append(clear)
     result = {key: np.array(val) for key, val in out.items()}
     result["status"] = status_all
     return result

@@ -40,7 +40,9 @@ class SamplingParams:
     rotations : steps about the closing axis (thesis: 12 of 30 degrees).
     level_below : samples lower than this (m) above the table whose surface is tilted also get a
     level closing axis (the desired normal made horizontal): a closing axis tilted like the
-    surface of a low object would put the lower finger through the table (0 disables)."""
+    surface of a low object would put the lower finger through the table (0 disables).
+    search_depth : where a centred pad would put the fingertips into the table, also try the hand
+    drawn back along its approach (:func:`depth_variants`); False is the thesis's centred pad."""
 
     samples: "int | None" = None
     spacing: float = 0.002
@@ -50,6 +52,7 @@ class SamplingParams:
     widths: "tuple | None" = None
     rotations: int = 12
     level_below: float = 0.04
+    search_depth: bool = True
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -221,3 +224,43 @@ def rotation_basis(u: np.ndarray, v: np.ndarray, rotations: int, j: np.ndarray):
     y = np.cos(theta) * u + np.sin(theta) * v
     z = -np.sin(theta) * u + np.cos(theta) * v
     return y, z
+
+
+def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clearance: float, contact_depth: float):
+    """Hand depths for the (sample, rotation) pairs whose fingertips come near the table (beyond
+    the thesis, which centres the pad on the sampled contact; GPD searches the depth too).
+
+    For an approach from above (at least 15 degrees down), with the fingertips' lowest edge at
+    height ``tip`` above the table when the pad is centred on the sample:
+
+    * ``tip < clearance``: the fingertips would be in the table (a contact less than half a pad
+      above it). The hand is drawn back along its approach just far enough that they stay
+      ``clearance`` (m) above it;
+    * ``clearance <= tip < pad_height``: the hand is also tried pushed in until the fingertips
+      are ``clearance`` above the table. A low object is held below its widest section; pads
+      that close above it (a marker, a can lying down) squeeze it out downwards.
+
+    Both by at most ``pad_height / 2 - contact_depth``, so that the sample stays on the pad.
+    Returns ``(sample, rotation, depth)``: int, int and float (m) arrays over the pairs; the hand
+    of pair (i, j) is moved by ``-depth`` along its approach (negative: further in).
+    """
+    none = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    deepest = 0.5 * gripper.pad_height - contact_depth
+    if plane is None or len(samples_world) == 0 or deepest <= 0:
+        return none
+    up = plane.normal
+    height = plane.height(samples_world)
+    near = np.flatnonzero(height < gripper.pad_height + 0.5 * gripper.pad_height)  # fingertips can come near the table
+    if not len(near):
+        return none
+    half_y = 0.5 * max(gripper.finger_depth, gripper.pad_width)
+    reach = 0.5 * gripper.max_opening + gripper.finger_thickness
+    i = np.repeat(near, rotations)
+    j = np.tile(np.arange(rotations), len(near))
+    y, z = rotation_basis(u[i], v[i], rotations, j)
+    down = -(z @ up)  # how steeply the approach points at the table
+    tip = height[i] - 0.5 * gripper.pad_height * down - half_y * np.abs(y @ up) - reach * np.abs(x[i] @ up)
+    move = (clearance - tip) / np.maximum(down, 1e-9)  # > 0: back out of the table; < 0: further in, to it
+    keep = np.flatnonzero((down > 0.25) & (tip < gripper.pad_height) & (np.abs(move) > 0.002))
+    depth = np.clip(move[keep] + 0.0005 * np.sign(move[keep]), -deepest, deepest)
+    return i[keep], j[keep], depth

@@ -282,7 +282,21 @@ def report_markdown(results: dict) -> str:
         lines += [f"- {v} x {k}" for k, v in s["no_grasp_reasons"].items()]
     if s["planning_seconds_mean"] is not None:
         lines += ["", f"Planning time per cloud: mean {s['planning_seconds_mean']:.2f} s, max {s['planning_seconds_max']:.2f} s."]
-    return "\n".join(lines + parameter_markdown(m))
+    return "\n".join(lines + calibration_markdown(results["trials"]) + parameter_markdown(m))
+
+
+def calibration_markdown(records: list) -> list:
+    """Report lines: the reliability table of the executed grasps that have a recorded ``confidence``
+    (none when no grasp has one)."""
+    from ..confidence import reliability, reliability_markdown
+
+    graded = [a for r in records for a in r.get("attempts", []) if a.get("confidence") is not None]
+    if not graded:
+        return []
+    rows = reliability([a["confidence"] for a in graded], [a["success"] for a in graded])
+    return ["", "## Confidence calibration", "",
+            f"The shipped confidence model's prediction against the observed success rate, {len(graded)} executed "
+            "grasps in bins of predicted confidence (`normalgrasp.confidence`).", ""] + reliability_markdown(rows)
 
 
 def parameter_markdown(meta: dict, tables=("physics", "sensor")) -> list:

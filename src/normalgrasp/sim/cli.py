@@ -32,6 +32,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--only", default=None, help="comma-separated object folder names to run (default all)")
     parser.add_argument("--gripper", default=None, help="gripper preset or TOML file (default thesis)")
     parser.add_argument("--config", default=None, help="detector configuration TOML (as for 'normalgrasp detect')")
+    parser.add_argument("--contact-rule", choices=("strict", "tolerant"), default="strict",
+                        help="strict: any hand contact before the fingers close fails the trial (default); "
+                             "tolerant: only a penetration deeper than 1 mm does")
 
 
 def run(args) -> int:
@@ -62,12 +65,18 @@ def run(args) -> int:
     if args.mode == "clutter":
         return _clutter(args, objects, only, config, progress)
     results = run_benchmark(objects, args.trials, args.mode, args.seed, args.output, args.planner, args.workers,
-                            args.attempts, only, config=config, progress=progress)
+                            args.attempts, only, params=_params(args), config=config, progress=progress)
     if not quiet:
         s = results["summary"]
         print(f"{s['successes']}/{s['trials']} successful ({100 * s['rate']:.0f}%) in {results['meta']['seconds']:.0f} s "
               f"-> {Path(args.output) / 'report.md'}")
     return 0
+
+
+def _params(args):
+    from .params import SimParams
+
+    return SimParams(contact_rule=args.contact_rule)
 
 
 def _clutter(args, objects, only, config, progress) -> int:
@@ -76,7 +85,8 @@ def _clutter(args, objects, only, config, progress) -> int:
 
     if args.attempts != 1:
         raise ConfigError("--attempts is for the single-object modes; clutter mode executes the top grasp of every view")
-    results = run_clutter(objects, args.scenes, args.seed, args.output, args.planner, args.workers, only, config=config,
+    results = run_clutter(objects, args.scenes, args.seed, args.output, args.planner, args.workers, only,
+                          params=_params(args), config=config,
                           progress=progress)
     if not args.quiet:
         s = results["summary"]

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 from ..errors import ConfigError
 
+CONTACT_RULES = ("strict", "tolerant")
+
 
 @dataclass(frozen=True)
 class SimParams:
@@ -37,7 +39,10 @@ class SimParams:
     settle_time : time the dropped object settles before sensing, s.
     approach_distance : the hand starts this far back along the approach axis, m.
     approach_speed : m/s.
-    collision_tolerance : hand-object/table penetration tolerated on approach, m.
+    contact_rule : 'strict' (default): any hand contact with the object or the table before the
+        fingers close fails the trial, as a real arm would push or knock the object; 'tolerant':
+        only a penetration deeper than ``collision_tolerance`` fails it (the rule of sessions 1-4).
+    collision_tolerance : hand-object/table penetration tolerated on approach by the tolerant rule, m.
     close_time : time given to the fingers to close, s.
     min_closed_opening : an opening below this after closing is an empty close, m.
     lift_height, lift_speed : lift after closing, m and m/s.
@@ -69,6 +74,7 @@ class SimParams:
     settle_time: float = 1.0
     approach_distance: float = 0.10
     approach_speed: float = 0.2
+    contact_rule: str = "strict"
     collision_tolerance: float = 0.001
     close_time: float = 0.8
     min_closed_opening: float = 0.002
@@ -90,6 +96,8 @@ class SimParams:
         for name in ("weld_solref", "limit_solref"):
             if getattr(self, name)[0] < 2 * self.timestep:
                 raise ConfigError(f"sim.{name} time constant must be >= 2 timestep, got {getattr(self, name)[0]}")
+        if self.contact_rule not in CONTACT_RULES:
+            raise ConfigError(f"sim.contact_rule must be one of {', '.join(CONTACT_RULES)}, got {self.contact_rule!r}")
         if self.condim not in (1, 3, 4, 6):
             raise ConfigError(f"sim.condim must be 1, 3, 4 or 6, got {self.condim}")
         if self.success_height > self.lift_height:

@@ -28,8 +28,18 @@ HAND_REACH = 0.3  # m, cloud points farther than this from the object cannot tou
 
 @dataclass
 class Plan:
-    """Ranked grasps in the world frame: ``grasps2world (k, 4, 4)``, ``openings (k,)`` m,
-    ``scores (k,)`` (NaN for the random planner), ``bands``, ``reason`` when none, ``seconds``."""
+    """Ranked grasps in the world frame.
+
+    grasps2world : (k, 4, 4) gripper2world poses
+    openings : (k,) opening to command before closing, m
+    scores : (k,) the detector's scores (NaN for the random planner)
+    bands : k colour band names
+    reason : why there is no grasp, or None
+    seconds : planning time, s
+    robustness : (k,) fraction of perturbed poses that still close collision-free (NaN for random)
+    guessed_contacts : (k,) bool, a pad's contacts include points added by completion (False for random)
+    widths : (k,) distance between the two contacts, m (the maximum opening for random)
+    """
 
     grasps2world: np.ndarray
     openings: np.ndarray
@@ -37,6 +47,9 @@ class Plan:
     bands: list
     reason: "str | None"
     seconds: float
+    robustness: np.ndarray
+    guessed_contacts: np.ndarray
+    widths: np.ndarray
 
     def __len__(self) -> int:
         return len(self.openings)
@@ -78,7 +91,11 @@ def _detector(cloud: SensedCloud, config: DetectorConfig, count: int) -> Plan:
                     viewpoint_world=cloud.camera2world[:3, 3] if cloud.normals_camera is None else None)
     seconds = time.perf_counter() - t0 + cloud.seconds
     k = min(count, len(result))
-    return Plan(result.grasps2world[:k], result.openings[:k], result.scores[:k], result.bands[:k], result.reason, seconds)
+    n = len(result)  # until GraspResult carries them: every grasp robust, no contact guessed
+    robustness = getattr(result, "robustness", np.ones(n))
+    guessed = getattr(result, "guessed_contacts", np.zeros(n, bool))
+    return Plan(result.grasps2world[:k], result.openings[:k], result.scores[:k], result.bands[:k], result.reason, seconds,
+                robustness[:k], guessed[:k], result.widths[:k])
 
 
 def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.random.Generator) -> Plan:
@@ -87,7 +104,7 @@ def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.rand
     points = cloud.points_world
     candidates = points[points[:, 2] > OBJECT_HEIGHT]
     if not len(candidates):
-        return Plan(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0), [], "random: no point above the table", time.perf_counter() - t0)
+        return _random_plan(np.zeros((0, 4, 4)), g.max_opening, "random: no point above the table", time.perf_counter() - t0)
     centres = candidates[rng.integers(len(candidates), size=RANDOM_TRIES)]
     rotations = _random_rotations(RANDOM_TRIES, rng)
     boxes = g.boxes(g.max_opening)
@@ -101,10 +118,16 @@ def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.rand
             if len(kept) == count:
                 break
     seconds = time.perf_counter() - t0
-    n = len(kept)
-    grasps = np.array(kept) if n else np.zeros((0, 4, 4))
-    reason = None if n else f"random: none of {RANDOM_TRIES} random poses is collision-free"
-    return Plan(grasps, np.full(n, g.max_opening), np.full(n, np.nan), ["random"] * n, reason, seconds)
+    grasps = np.array(kept) if kept else np.zeros((0, 4, 4))
+    reason = None if kept else f"random: none of {RANDOM_TRIES} random poses is collision-free"
+    return _random_plan(grasps, g.max_opening, reason, seconds)
+
+
+def _random_plan(grasps2world: np.ndarray, max_opening: float, reason: "str | None", seconds: float) -> Plan:
+    """The random planner's poses as a Plan: maximum opening and width, no score, no robustness."""
+    n = len(grasps2world)
+    return Plan(grasps2world, np.full(n, max_opening), np.full(n, np.nan), ["random"] * n, reason, seconds,
+                np.full(n, np.nan), np.zeros(n, bool), np.full(n, max_opening))
 
 
 def _hand_free(gripper2world: np.ndarray, points_world: np.ndarray, boxes: dict) -> bool:

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..config import DetectorConfig
 from .params import SimParams
-from .planners import plan
+from .planners import Plan, plan
 from .scene import TABLE_HALF, ObjectAsset, Scene, centre_world, random_placement
 from .sensor import SensorParams, random_camera, sense
 
@@ -95,7 +95,7 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float, target: int
             mujoco.mj_step(model, data)
         watch()
         depth, mine, other = hand.deepest_contact(data, obstacles)
-        if depth > p.collision_tolerance:
+        if (mine >= 0) if p.contact_rule == "strict" else depth > p.collision_tolerance:
             name = lambda g: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
             detail = (f"{name(mine)} hits the {scene.describe(other)} ({1000 * depth:.1f} mm) "
                       f"{1000 * p.approach_distance * (1 - min(1.0, i / n)):.0f} mm before the grasp pose")
@@ -150,7 +150,9 @@ def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "nor
     ``planner`` and execute its top ``attempts`` grasps in turn, resetting the scene each time.
 
     Returns a JSON-ready dict: ``success``, ``reason`` (None or one of :data:`REASONS`),
-    ``score`` and ``band`` of the last executed grasp, ``planning_seconds``, ``attempts``.
+    ``score`` and ``band`` of the last executed grasp, ``planning_seconds``, ``attempts`` (one
+    dict per executed grasp, with the calibration features of :mod:`normalgrasp.confidence` and
+    the shipped model's ``confidence``).
     """
     t0 = time.perf_counter()
     config = detector_config(mode, config)
@@ -163,14 +165,38 @@ def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "nor
         "object2world": np.round(object2world, 6).tolist(), "camera2world": np.round(camera2world, 6).tolist(),
         "attempts": [],
     }
+    confidences = plan_confidences(planner, grasps, config.gripper.max_opening)
     for r in range(min(attempts, len(grasps))):
         outcome = execute(scene, grasps.grasps2world[r], float(grasps.openings[r]))
         score = float(grasps.scores[r])
         record["attempts"].append({"rank": r + 1, "score": None if np.isnan(score) else round(score, 4),
-                                   "band": grasps.bands[r], **outcome.to_dict()})
+                                   "band": grasps.bands[r], **outcome.to_dict(),
+                                   **calibration_fields(grasps, r, config.gripper.max_opening, confidences)})
         record.update(success=outcome.success, reason=outcome.reason, score=record["attempts"][-1]["score"],
                       band=grasps.bands[r])
         if outcome.success:
             break
     record["seconds"] = round(time.perf_counter() - t0, 3)
     return record
+
+
+def plan_confidences(planner: str, grasps: Plan, max_opening: float) -> "np.ndarray | None":
+    """The shipped confidence model's ``(k,)`` predictions for the detector's grasps; None for the
+    random planner or when no model is shipped."""
+    from .. import confidence
+
+    model = confidence.load_model(missing_ok=True) if planner == "normalgrasp" else None
+    if model is None:
+        return None
+    return confidence.predict(grasps.scores, grasps.robustness, grasps.guessed_contacts, grasps.widths,
+                              grasps.openings, max_opening, model)
+
+
+def calibration_fields(grasps: Plan, r: int, max_opening: float, confidences: "np.ndarray | None") -> dict:
+    """The attempt record's fields for grasp ``r``: robustness (None if unknown), guessed_contacts,
+    width, opening and max_opening (m), confidence (None without a prediction)."""
+    robustness = float(grasps.robustness[r])
+    return {"robustness": None if np.isnan(robustness) else round(robustness, 4),
+            "guessed_contacts": bool(grasps.guessed_contacts[r]), "width": round(float(grasps.widths[r]), 5),
+            "opening": round(float(grasps.openings[r]), 5), "max_opening": max_opening,
+            "confidence": None if confidences is None else round(float(confidences[r]), 4)}
