@@ -40,12 +40,13 @@ def test_real_capture_gives_grasps_on_the_object(name):
     g = result.config.gripper
     assert np.all((result.widths > 0) & (result.widths <= g.max_opening))
     assert np.all(result.openings <= g.max_opening + 1e-9)
-    c, h = hand_boxes(g, result.widths, result.openings, result.config.collision)
+    c, h = hand_boxes(g, result.widths, result.openings, result.config.collision, margins=False)
     world = boxes_world(result.grasps2world, c)
     for n in range(len(result)):
         for b in range(c.shape[1]):
             corners = box_corners(c[n, b], h[n, b]) @ result.grasps2world[n, :3, :3].T + result.grasps2world[n, :3, 3]
-            assert plane.height(corners).min() > 0.0, "a gripper box reaches below the table"
+            # the hand keeps its clearance from the table: 3 mm for the fingers, 5 mm for the palm
+            assert plane.height(corners).min() > result.config.collision.plane_clearance - 1e-6, "the hand nears the table"
     assert world.shape == (len(result), 3, 3)
 
 

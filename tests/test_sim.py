@@ -84,11 +84,50 @@ def test_opening_narrower_than_the_box_collides_on_approach():
     assert "object" in out.detail
 
 
+CLEARANCE = 0.002  # m between every hand box and the box at the nominal top grasp below
+
+
+def top_grasp_with_clearance(scene, palm=CLEARANCE, right_pad=CLEARANCE):
+    """``(gripper2world, opening)`` from above, closing across x: the pads' inner faces
+    ``CLEARANCE`` outside the box's x faces and the palm's front face ``palm`` m above its top;
+    the hand shifted along x so that the right pad's inner face is ``right_pad`` m outside the +x
+    face instead (negative: that far into the box)."""
+    object2world = scene.objects2world()[0]
+    top = object2world[2, 3] + BOX[2]
+    shift = right_pad - CLEARANCE
+    centre = object2world[:3, 3] + (shift, 0.0, 0.0)
+    centre[2] = top + palm + GripperGeometry().palm_front_z  # palm_front_z < 0: behind the pads
+    return grasp(centre, (1, 0, 0), (0, 0, -1)), BOX[0] + 2 * CLEARANCE
+
+
+@pytest.mark.parametrize("rule", ["strict", "tolerant"])
+def test_grasp_with_two_millimetres_of_clearance_succeeds_under_both_rules(rule):
+    scene = scene_with_box(params=SimParams(contact_rule=rule))
+    out = execute(scene, *top_grasp_with_clearance(scene))
+    assert out.success, out
+
+
+@pytest.mark.parametrize("graze, where", [({"palm": -0.0003}, "palm"), ({"right_pad": -0.0003}, "pad_right")])
+def test_a_graze_before_closing_fails_only_under_the_strict_rule(graze, where):
+    # The palm's front face 0.3 mm into the box top, or the right pad 0.3 mm into the +x face:
+    # a contact, but shallower than the tolerant rule's 1 mm.
+    assert SimParams().collision_tolerance > 0.0003
+    strict = scene_with_box(params=SimParams(contact_rule="strict"))
+    out = execute(strict, *top_grasp_with_clearance(strict, **graze))
+    assert out.reason == "collision on approach", out
+    assert out.detail.startswith(where) and "object" in out.detail
+    tolerant = scene_with_box(params=SimParams(contact_rule="tolerant"))
+    out = execute(tolerant, *top_grasp_with_clearance(tolerant, **graze))
+    assert out.reason != "collision on approach", out
+
+
 def test_params_are_checked():
     with pytest.raises(ConfigError, match="timestep"):
         SimParams(timestep=0.0)
     with pytest.raises(ConfigError, match="pad_friction"):
         SimParams(pad_friction=-1.0)
+    with pytest.raises(ConfigError, match="contact_rule must be one of strict, tolerant, got 'bogus'"):
+        SimParams(contact_rule="bogus")
 
 
 def test_vhacd_parts_are_split_on_o_lines(tmp_path):
@@ -135,6 +174,7 @@ def test_small_benchmark_writes_report_and_results(tmp_path, planner):
     assert all(r["success"] or r["reason"] in REASONS for r in saved["trials"])
     report = (out / "report.md").read_text()
     assert "| **Success Rate** |" in report and "pad_friction" in report
+    assert report.splitlines()[0].endswith("thesis gripper, strict contact rule")
     if planner == "normalgrasp" and any(r["attempts"] for r in saved["trials"]):
         assert "## Trials seen" in report  # PNGs of executed trials, drawn with the viewer
         images = sorted((out / "trials").glob("*.png"))

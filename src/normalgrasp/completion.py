@@ -97,10 +97,7 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
                 break
             best_q, best_keep = q, keep
         if params.seen_radius > 0 and best_keep.any():  # where the surface was seen, nothing is guessed
-            from scipy.spatial import cKDTree
-
-            far, _ = cKDTree(p).query(best_q[best_keep], distance_upper_bound=params.seen_radius)
-            best_keep[np.flatnonzero(best_keep)[np.isfinite(far)]] = False
+            best_keep[np.flatnonzero(best_keep)[_near(p, best_q[best_keep], params.seen_radius)]] = False
         out_p.append(best_q[best_keep])
         out_n.append(m[best_keep])
         out_id.append(np.full(int(best_keep.sum()), obj))
@@ -119,6 +116,18 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
 
 SHIFT_STEP = 0.002  # m, steps of the search for the far side
 MAX_EXTRA_SEEN = 0.02  # fraction of turned points allowed to fall in seen-empty space beyond the first guess
+
+
+def _near(points_world, queries_world, radius: float) -> np.ndarray:
+    """``(m,)`` True where a query has a point of ``points_world`` within ``radius`` (m)."""
+    from ._kernels import sum_in_balls
+    from .spatial import build_grid
+
+    grid = build_grid(points_world, radius)
+    counts = np.zeros((len(queries_world), 3))
+    sum_in_balls(*grid.in_cell_order(points_world, np.ones_like(points_world)), *grid.arrays(),
+                 np.ascontiguousarray(queries_world, dtype=float), float(radius), counts)
+    return counts[:, 0] > 0
 
 
 def _turn(points_world, centre_world, up):

@@ -35,6 +35,7 @@ SCHEMA = "normalgrasp.grasps/1"
 MIN_POINTS = 10
 MAX_EXTENT_M, MIN_EXTENT_M = 5.0, 0.005
 REJECTED_KEPT = 500
+POOL_BUDGET = 4096  # candidates checked for the robustness pool once top_k are found: bounds the collision time
 REJECTED_IN_JSON = 100  # the best rejected candidates written to grasps.json, for viewers
 VERDICTS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
             "hand hits points")
@@ -389,9 +390,10 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
                                   | duplicates_of(poses, kept, config.ranking))
     if config.ranking.per_object:
         groups = object_ids[chosen[cands.sample]]
-        kept, kept_poses, checked = select_per_object(cands.scores, evaluate_fn, pool, groups, unlike)
+        kept, kept_poses, checked = select_per_object(cands.scores, evaluate_fn, pool, groups, unlike,
+                                                      config.ranking.top_k, POOL_BUDGET)
     else:
-        kept, kept_poses, checked = select(cands.scores, evaluate_fn, pool, unlike)
+        kept, kept_poses, checked = select(cands.scores, evaluate_fn, pool, unlike, config.ranking.top_k, POOL_BUDGET)
     if p.exhaustive:
         checked = np.arange(len(cands))
     tally = np.bincount(verdict[checked], minlength=len(VERDICTS))

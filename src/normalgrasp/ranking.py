@@ -97,12 +97,13 @@ def alike(grasps2world: np.ndarray, kept2world: np.ndarray, radius: float, angle
     return np.any(near & same_axis, axis=1)
 
 
-def select_per_object(scores, evaluate, params: RankingParams, groups: np.ndarray, duplicate=None):
+def select_per_object(scores, evaluate, params: RankingParams, groups: np.ndarray, duplicate=None, enough: int = 0,
+                      budget: int = 0):
     """:func:`select` within each group (object) of candidates; kept grasps in descending score."""
     kept, poses, checked = [], [], []
     for g in np.unique(groups):
         members = np.flatnonzero(groups == g)
-        k, p, c = select(scores[members], lambda idx: evaluate(members[idx]), params, duplicate)
+        k, p, c = select(scores[members], lambda idx: evaluate(members[idx]), params, duplicate, enough, budget)
         kept.append(members[k])
         poses.append(p)
         checked.append(members[c])
@@ -111,9 +112,10 @@ def select_per_object(scores, evaluate, params: RankingParams, groups: np.ndarra
     return kept[order], poses[order], np.concatenate(checked)
 
 
-def select(scores: np.ndarray, evaluate, params: RankingParams, duplicate=None):
+def select(scores: np.ndarray, evaluate, params: RankingParams, duplicate=None, enough: int = 0, budget: int = 0):
     """Walk the candidates best first, keeping those that ``evaluate(indices) -> (free mask, poses
-    (m, 4, 4))`` accepts and that duplicate no kept grasp, until ``top_k`` are kept.
+    (m, 4, 4))`` accepts and that duplicate no kept grasp, until ``top_k`` are kept, or, once
+    ``enough`` are kept, until ``budget`` candidates have been evaluated (0: no budget).
     ``duplicate(poses, kept_poses) -> (m,) bool`` (default :func:`duplicates_of` with ``params``).
 
     Returns ``(kept, kept_poses, checked)``: the kept indices in rank order, their poses, and the
@@ -127,7 +129,7 @@ def select(scores: np.ndarray, evaluate, params: RankingParams, duplicate=None):
     if duplicate is None:
         duplicate = lambda poses, kept: duplicates_of(poses, kept, params)  # noqa: E731
     pos, batch = 0, 256
-    while len(kept) < params.top_k:
+    while len(kept) < params.top_k and not (budget and pos >= budget and len(kept) >= enough):
         if pos + batch > len(order) and not complete:
             order = best_first(scores, max(4 * len(order), pos + batch, 4096))
             complete = len(order) == len(scores) or scores[order[-1]] < params.min_score

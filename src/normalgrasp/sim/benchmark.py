@@ -256,12 +256,13 @@ def summarise(records: list) -> dict:
 def report_markdown(results: dict) -> str:
     """The report: a Table 4.2-shaped table, bands, failure reasons, all parameters."""
     m, s = results["meta"], results["summary"]
-    lines = [f"# Simulated grasp benchmark: {m['planner']}, {m['mode']} clouds", "",
+    lines = [f"# Simulated grasp benchmark: {m['planner']}, {m['mode']} clouds, {run_setup(m)}", "",
              f"normalgrasp {m['version']}; {s['trials']} trials ({m['trials']} per object), seed {m['seed']}, "
              f"{m['attempts']} attempt(s) per trial, {m['workers']} workers, {m['seconds']:.0f} s wall time.",
              "Success: the object lifted at least "
              f"{100 * m['physics']['success_height']:.1f} cm (hand lift {100 * m['physics']['lift_height']:.0f} cm) "
-             f"and still between the pads after a {m['physics']['hold_time']:.0f} s hold (thesis section 4.2).", "",
+             f"and still between the pads after a {m['physics']['hold_time']:.0f} s hold (thesis section 4.2). "
+             f"{contact_rule_sentence(m['physics'])}", "",
              "| Object | Grasps | Success Rate | failures |", "|---|---|---|---|"]
     by_object = {}
     for r in results["trials"]:
@@ -283,6 +284,26 @@ def report_markdown(results: dict) -> str:
     if s["planning_seconds_mean"] is not None:
         lines += ["", f"Planning time per cloud: mean {s['planning_seconds_mean']:.2f} s, max {s['planning_seconds_max']:.2f} s."]
     return "\n".join(lines + calibration_markdown(results["trials"]) + parameter_markdown(m))
+
+
+def contact_rule(physics: dict) -> str:
+    """The contact rule of a run's ``physics`` parameters; runs from before the rule was a
+    parameter used the tolerant one."""
+    return physics.get("contact_rule", "tolerant")
+
+
+def run_setup(meta: dict) -> str:
+    """The report title's gripper and contact rule: ``'thesis gripper, strict contact rule'``."""
+    return f"{meta['detector']['gripper']['name']} gripper, {contact_rule(meta['physics'])} contact rule"
+
+
+def contact_rule_sentence(physics: dict) -> str:
+    """What counts as a collision on approach under the run's contact rule, as a report sentence."""
+    if contact_rule(physics) == "strict":
+        return ("Strict contact rule: any hand contact with the object or the table before the fingers close "
+                "is a collision on approach.")
+    return (f"Tolerant contact rule: only a hand penetration of the object or the table deeper than "
+            f"{1000 * physics['collision_tolerance']:.1f} mm before the fingers close is a collision on approach.")
 
 
 def calibration_markdown(records: list) -> list:

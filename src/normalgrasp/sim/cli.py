@@ -2,6 +2,7 @@
 
     normalgrasp sim --objects DIR --trials 10 --mode partial|complete|multiview --seed N -o results/
                     [--planner random] [--attempts k] [--workers 2] [--only NAME,...]
+                    [--gripper thesis|short|...] [--config thesis|FILE.toml] [--contact-rule strict|tolerant]
     normalgrasp sim --mode clutter --scenes 10 --seed N -o results_clutter/
 """
 
@@ -11,6 +12,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError, require
+from .params import CONTACT_RULES, SimParams
 
 DEFAULT_OBJECTS = Path("..") / "shared" / "data" / "ycb"
 
@@ -31,10 +33,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--workers", type=int, default=2, help="parallel trial processes (default 2)")
     parser.add_argument("--only", default=None, help="comma-separated object folder names to run (default all)")
     parser.add_argument("--gripper", default=None, help="gripper preset or TOML file (default thesis)")
-    parser.add_argument("--config", default=None, help="detector configuration TOML (as for 'normalgrasp detect')")
-    parser.add_argument("--contact-rule", choices=("strict", "tolerant"), default="strict",
-                        help="strict: any hand contact before the fingers close fails the trial (default); "
-                             "tolerant: only a penetration deeper than 1 mm does")
+    parser.add_argument("--config", default=None,
+                        help="detector configuration: the preset 'thesis' or a TOML file (as for 'normalgrasp detect')")
+    parser.add_argument("--contact-rule", choices=CONTACT_RULES, default=SimParams.contact_rule,
+                        help="strict: any hand contact with the object or the table before the fingers close fails "
+                             f"the trial as a collision on approach (default); tolerant: only a penetration deeper than "
+                             f"{1000 * SimParams.collision_tolerance:g} mm does")
 
 
 def run(args) -> int:
@@ -74,8 +78,6 @@ def run(args) -> int:
 
 
 def _params(args):
-    from .params import SimParams
-
     return SimParams(contact_rule=args.contact_rule)
 
 

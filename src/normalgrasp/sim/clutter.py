@@ -20,8 +20,9 @@ lost. A scene ends when the table is clear, after ``max_failures`` failures in a
 k + ``extra_attempts`` attempts.
 
 A *neighbour hit*: any MuJoCo contact (touching or penetrating) between a hand geom and an object
-other than the target, from the start of the approach to the end of closing. A penetration
-deeper than ``collision_tolerance`` on approach, target or not, is a collision on approach.
+other than the target, from the start of the approach to the end of closing. A contact on
+approach (``strict`` rule) or a penetration deeper than ``collision_tolerance`` (``tolerant``),
+with the target or not, is a collision on approach (:func:`.trial.execute`).
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ from .. import __version__
 from ..config import DetectorConfig
 from ..errors import ConfigError
 from ..frames import transform_points
-from .benchmark import _plain, _run_forked, _write, cloud_png, detector_fingerprint, load_assets, parameter_markdown
+from .benchmark import (_plain, _run_forked, _write, cloud_png, contact_rule_sentence, detector_fingerprint, load_assets,
+                        parameter_markdown, run_setup)
 from .params import SimParams
 from .planners import PLANNERS, plan, warm_up
 from .scene import TABLE_HALF, Scene, centre_world, random_placement
@@ -305,14 +307,14 @@ def summarise_clutter(records: list) -> dict:
 def clutter_markdown(results: dict, images=()) -> str:
     """The report: a row per scene and the totals, failure reasons, all parameters, the first view."""
     m, s, c = results["meta"], results["summary"], results["meta"]["clutter"]
-    lines = [f"# Simulated clutter removal: {m['planner']}, partial clouds", "",
+    lines = [f"# Simulated clutter removal: {m['planner']}, partial clouds, {run_setup(m)}", "",
              (f"normalgrasp {m['version']}; {s['scenes']} scenes of {c['objects'][0]}-{c['objects'][1]} objects drawn "
               f"from {len(m['objects'])}, seed {m['seed']}, {m['workers']} workers, {m['seconds']:.0f} s wall time."),
              (f"Each attempt senses one partial view and executes the top grasp; success: the target lifted at least "
               f"{100 * m['physics']['success_height']:.1f} cm and still between the pads after a "
               f"{m['physics']['hold_time']:.0f} s hold. A scene ends when the table is clear, after "
               f"{c['max_failures']} failures in a row or after k + {c['extra_attempts']} attempts. "
-              "Objects in bold were cleared."), "",
+              f"{contact_rule_sentence(m['physics'])} Objects in bold were cleared."), "",
              "| scene | objects | cleared | attempts | successes | neighbour hits | failures | end |",
              "|---|---|---|---|---|---|---|---|"]
     for r in results["scenes"]:

@@ -3,8 +3,10 @@
 Execution of one grasp ``gripper2world`` with opening ``o``:
 
 1. the hand appears ``approach_distance`` back along the approach axis (z) with the fingers at
-   ``o``; it moves in along z at ``approach_speed``. Any hand-object or hand-table penetration
-   deeper than ``collision_tolerance`` on the way, or at the start, is a *collision on approach*;
+   ``o``; it moves in along z at ``approach_speed`` and rests ``SETTLE_AT_POSE`` at the grasp
+   pose. On the way, at the start or while resting, any hand-object or hand-table contact (the
+   ``strict`` ``contact_rule``, the default), or only a penetration deeper than
+   ``collision_tolerance`` (``tolerant``), is a *collision on approach*;
 2. the fingers close with their force limit for ``close_time``; an opening below
    ``min_closed_opening`` or a pad not touching the object is an *empty close*;
 3. the hand lifts ``lift_height`` at ``lift_speed`` and holds still for ``hold_time``;
@@ -97,7 +99,7 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float, target: int
         depth, mine, other = hand.deepest_contact(data, obstacles)
         if (mine >= 0) if p.contact_rule == "strict" else depth > p.collision_tolerance:
             name = lambda g: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
-            detail = (f"{name(mine)} hits the {scene.describe(other)} ({1000 * depth:.1f} mm) "
+            detail = (f"{name(mine)} hits the {scene.describe(other)} ({1000 * depth:.2f} mm deep) "
                       f"{1000 * p.approach_distance * (1 - min(1.0, i / n)):.0f} mm before the grasp pose")
             return outcome(False, "collision on approach", 0.0, hand.opening(data), detail)
     hand.close(data)

@@ -1,0 +1,154 @@
+"""Known answers for what a real hand needs beyond the thesis's score: clearance, guessed
+contacts, robustness to pose error, the depth search near the table, a spread top k."""
+
+import numpy as np
+import pytest
+
+from normalgrasp import detect, scenes
+from normalgrasp.collision import CollisionParams, count_points_in_hand, hand_boxes
+from normalgrasp.config import DetectorConfig, load_config
+from normalgrasp.contacts import UNKNOWN_SIMILARITY, ContactParams
+from normalgrasp.frames import grasps2world_from_axes
+from normalgrasp.gripper import GripperGeometry
+from normalgrasp.robustness import RobustnessParams
+from normalgrasp.robustness import evaluate as robustness
+from normalgrasp.spatial import build_grid
+
+
+def _grid_face(centre_local, half_x, half_y, spacing=0.001):
+    """Points of a flat face normal to the gripper's z at ``centre_local``, gripper frame."""
+    xs = np.arange(-half_x, half_x + 1e-9, spacing)
+    ys = np.arange(-half_y, half_y + 1e-9, spacing)
+    gx, gy = np.meshgrid(xs, ys)
+    return np.c_[gx.ravel(), gy.ravel(), np.zeros(gx.size)] + centre_local
+
+
+def test_palm_two_millimetres_from_a_face_is_rejected_with_a_5mm_margin_and_kept_with_none():
+    g = GripperGeometry()
+    pose = grasps2world_from_axes([[0.0, 0.0, 0.3]], [[1.0, 0.0, 0.0]], [[0.0, 0.0, -1.0]])
+    # a box top between the open fingers, 2 mm in front of the palm's face (gripper z points at it)
+    face_local = _grid_face([0.0, 0.0, g.palm_front_z + 0.002], 0.02, 0.015)
+    face_world = face_local @ pose[0, :3, :3].T + pose[0, :3, 3]
+    widths, openings = np.array([0.06]), np.array([0.08])
+    counts = {}
+    for margin in (0.005, 0.0):
+        p = CollisionParams(palm_margin=margin)
+        centres, halves = hand_boxes(g, widths, openings, p)
+        counts[margin] = count_points_in_hand(face_world, build_grid(face_world, 0.01), pose, centres, halves, 10**6)[0]
+    assert counts[0.005] > CollisionParams().max_points  # the palm keeps 5 mm: the face is in the way
+    assert counts[0.0] == 0  # the bare palm passes 2 mm in front of it
+
+
+def test_fingers_keep_their_margin_but_not_from_their_own_contacts():
+    g = GripperGeometry()
+    p = CollisionParams()
+    centres, halves = hand_boxes(g, np.array([0.05]), np.array([0.07]), p)
+    bare_c, bare_h = hand_boxes(g, np.array([0.05]), np.array([0.07]), p, margins=False)
+    right_inner = centres[0, 2, 0] - halves[0, 2, 0]
+    assert right_inner == pytest.approx(bare_c[0, 2, 0] - bare_h[0, 2, 0])  # the inner face stays at the contact
+    assert halves[0, 2, 1] == pytest.approx(bare_h[0, 2, 1] + p.finger_margin)
+    tip, bare_tip = centres[0, 2, 2] + halves[0, 2, 2], bare_c[0, 2, 2] + bare_h[0, 2, 2]
+    assert tip == pytest.approx(bare_tip + p.finger_margin)
+    assert halves[0, 0, 0] == pytest.approx(bare_h[0, 0, 0] + p.palm_margin)
+
+
+def _box_view(size=(0.05, 0.07, 0.10), eye=(-0.55, 0.0, 0.45)):
+    box = scenes.box_mesh(size)
+    import open3d as o3d
+
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at(eye, [0, 0, 0.05])
+    return scenes.render_depth([box, table], camera2world, noise_at_1m=0.001, rng=0), camera2world
+
+
+def test_a_far_pad_on_the_hidden_back_is_marked_guessed_and_scored_as_a_guess():
+    points, camera2world = _box_view()  # the camera sees the -x face and the top; the +x face is hidden
+    result = detect(points, camera2world=camera2world, config=DetectorConfig().replace(ranking={"top_k": 20}))
+    along_sight = np.abs(result.grasps2world[:, 0, 0]) > 0.95  # closing across the 5 cm, towards the hidden face
+    assert along_sight.any()
+    assert result.guessed_contacts[along_sight].all()
+    # one pad seen, one guessed: at most half the score can come from the guess's perfect mirror
+    assert np.all(result.scores[along_sight] <= 0.5 * (1 + UNKNOWN_SIMILARITY) + 1e-9)
+    assert result.to_dict()["grasps"][int(np.flatnonzero(along_sight)[0])]["guessed_contacts"] is True
+    # scored as seen, the mirrored normals match their mirror image: the score the issue found misleading
+    naive = detect(points, camera2world=camera2world,
+                   config=DetectorConfig().replace(contacts={"discount_guessed": False}, ranking={"top_k": 20}))
+    naive_sight = np.abs(naive.grasps2world[:, 0, 0]) > 0.95
+    assert naive.scores[naive_sight].max() > 0.9
+
+
+def _robustness_of(points_world, normals_world, pose, opening, gripper=GripperGeometry()):
+    n = len(points_world)
+    return robustness(points_world, normals_world, np.zeros(n, bool), np.zeros(n, np.int64),
+                      build_grid(points_world, 0.01), pose[None], np.array([opening]), np.zeros(1, np.int64), gripper,
+                      ContactParams(), CollisionParams(), None, RobustnessParams(), seed=0)
+
+
+def test_a_grasp_on_a_narrow_ledge_is_not_robust_and_one_across_a_wide_face_is():
+    points, normals = scenes.box_surface((0.04, 0.04, 0.06), 0.001)
+    g = GripperGeometry()
+    # top down, closing across x; the box top is at z = 0.06
+    wide = grasps2world_from_axes([[0.0, 0.0, 0.03]], [[1.0, 0.0, 0.0]], [[0.0, 0.0, -1.0]])[0]
+    # the pads overlap the box by 2 mm at their tips: 5 mm of error back along the approach loses it
+    ledge = grasps2world_from_axes([[0.0, 0.0, 0.06 + 0.5 * g.pad_height - 0.002]], [[1.0, 0.0, 0.0]],
+                                   [[0.0, 0.0, -1.0]])[0]
+    r_wide, s_wide, _ = _robustness_of(points, normals, wide, 0.06)
+    r_ledge, s_ledge, _ = _robustness_of(points, normals, ledge, 0.06)
+    assert r_wide[0] > 0.95 and s_wide[0] > 0.9
+    # uniform +-5 mm along the approach: at most 7 in 10 keep the 2 mm overlap
+    assert r_ledge[0] < 0.75 and s_ledge[0] < s_wide[0]
+
+
+def test_robustness_counts_a_finger_that_would_hit_a_neighbouring_wall():
+    points, normals = scenes.box_surface((0.04, 0.04, 0.06), 0.001)
+    g = GripperGeometry()
+    pose = grasps2world_from_axes([[0.0, 0.0, 0.03]], [[1.0, 0.0, 0.0]], [[0.0, 0.0, -1.0]])[0]
+    opening = 0.06
+    free, _, _ = _robustness_of(points, normals, pose, opening)
+    # a wall just outside the right finger's back: 1 mm of room
+    wall_x = 0.5 * opening + g.finger_thickness + 0.001
+    wy, wz = np.meshgrid(np.arange(-0.03, 0.03, 0.001), np.arange(0.0, 0.12, 0.001))
+    wall = np.c_[np.full(wy.size, wall_x), wy.ravel(), wz.ravel()]
+    crowded, _, _ = _robustness_of(np.vstack([points, wall]), np.vstack([normals, np.tile([-1.0, 0, 0], (len(wall), 1))]),
+                                   pose, opening)
+    assert free[0] > 0.95 and crowded[0] < 0.7
+
+
+def test_a_low_box_is_grasped_with_the_pads_lower_part_and_the_fingertips_above_the_table():
+    size = (0.05, 0.05, 0.012)  # lower than half a pad: a centred pad puts the fingertips 2.75 mm into the table
+    points, camera2world = _box_view(size, eye=(-0.35, -0.2, 0.55))
+    cone = {"approach_axis": (0.0, 0.0, -1.0), "approach_cone": 0.35}  # from above
+    config = DetectorConfig().replace(collision=cone)
+    centred = detect(points, camera2world=camera2world, config=config.replace(sampling={"search_depth": False}))
+    searched = detect(points, camera2world=camera2world, config=config)
+    g = config.gripper
+    assert not np.any(np.abs(centred.widths - 0.05) < 0.006)  # no grasp across the box
+    assert len(searched) > 0
+    tips = searched.grasps2world[:, 2, 3] + g.fingertip_z * searched.grasps2world[:, 2, 2]
+    assert np.all(tips >= config.collision.plane_clearance - 1e-6)  # above the table plane z = 0
+    assert np.all(tips < size[2])  # and below the box top: the pads reach down over its sides
+    assert np.all(np.abs(searched.widths - 0.05) < 0.006)
+
+
+def test_the_top_k_are_spread_over_the_object_and_say_how_far_apart():
+    points, normals = scenes.box_on_table((0.05, 0.07, 0.10))
+    result = detect(points, normals, viewpoint_world=[0.5, 0.0, 0.6])
+    g = result.config.gripper
+    radius = max(g.pad_width, g.pad_height)
+    centres, closing = result.grasps2world[:, :3, 3], result.grasps2world[:, :3, 0]
+    for a in range(len(result)):
+        for b in range(a):
+            near = np.linalg.norm(centres[a] - centres[b]) < radius
+            alike = abs(closing[a] @ closing[b]) >= np.cos(result.config.ranking.spread_angle)
+            assert not (near and alike)
+    sep = result.separations
+    assert np.isinf(sep[0]) and np.all(np.isfinite(sep[1:])) and np.all(sep[1:] > 0)
+    assert result.to_dict()["grasps"][0]["separation"] is None
+
+
+def test_thesis_preset_turns_every_addition_off():
+    thesis = load_config("thesis")
+    assert thesis.completion.method == "none" and thesis.collision.max_occluded == 1.0
+    assert thesis.collision.palm_margin == thesis.collision.finger_margin == thesis.collision.pad_back_margin == 0
+    assert thesis.robustness.perturbations == 0 and not thesis.sampling.search_depth
+    assert not thesis.contacts.discount_guessed and thesis.ranking.spread_radius == 0
