@@ -1,6 +1,6 @@
 """Draw the documentation figures into docs/figures/.
 
-    python docs/make_figures.py
+    python docs/make_figures.py [gripper_frame] [table_mug]    (no name: both)
 
 * gripper_frame.png: the thesis gripper (``GripperGeometry()``) from the front (x-z) and
   the side (y-z), its five boxes labelled, the gripper frame (origin between the pads,
@@ -122,12 +122,24 @@ def table_mug_figure(path: Path) -> bool:
     return True
 
 
-def main() -> int:
+FIGURE_MAKERS = {"gripper_frame": gripper_frame_figure, "table_mug": table_mug_figure}  # name -> maker(path), False if skipped
+
+
+def main(argv: "list[str] | None" = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Draw the documentation figures into docs/figures/.")
+    parser.add_argument("figures", nargs="*", metavar="FIGURE",
+                        help=f"figures to draw, of {', '.join(FIGURE_MAKERS)} (default: all)")
+    names = parser.parse_args(argv).figures or list(FIGURE_MAKERS)
+    unknown = [name for name in names if name not in FIGURE_MAKERS]
+    if unknown:
+        parser.error(f"unknown figure '{unknown[0]}' (known: {', '.join(FIGURE_MAKERS)})")
     FIGURES.mkdir(parents=True, exist_ok=True)
-    gripper_frame_figure(FIGURES / "gripper_frame.png")
-    print(f"wrote {FIGURES / 'gripper_frame.png'}")
-    if table_mug_figure(FIGURES / "table_mug.png"):
-        print(f"wrote {FIGURES / 'table_mug.png'}")
+    for name in names:
+        path = FIGURES / f"{name}.png"
+        if FIGURE_MAKERS[name](path) is not False:
+            print(f"wrote {path}")
     return 0
 
 

@@ -1,5 +1,6 @@
 """The views: a self-contained HTML page, a PNG that is not blank, and ``normalgrasp view``."""
 
+import base64
 import json
 import re
 import subprocess
@@ -13,8 +14,11 @@ from normalgrasp import scenes
 from normalgrasp.errors import InputError
 from normalgrasp.io import make_cloud, write_json
 from normalgrasp.viz import load_grasps_json, render, scene_from_dict, scene_from_result
-from normalgrasp.viz.html import html_document
-from normalgrasp.viz.scene import box_corners, world2view
+from normalgrasp.gripper import GripperGeometry
+from normalgrasp.viz.html import html_document, points_xyz
+from normalgrasp.viz.png import _occlusion, screen_axes
+from normalgrasp.viz.scene import (TABLE_BAND_M, TABLE_GREY, box_corners, hand_outline_segments, point_colors, table_z,
+                                    world2view)
 
 CAMERA = np.array([0.5, 0.0, 0.6])
 
@@ -47,6 +51,61 @@ def test_box_corners_are_the_gripper_boxes_moved_by_the_pose(detection):
         np.testing.assert_allclose(local[i].max(axis=0) - local[i].min(axis=0), size, atol=1e-12)
 
 
+def test_hand_outline_has_the_fingertips_at_the_known_points():
+    """Thesis hand (fingers 7.5 mm thick, 47.5 mm long, pads 17.5 mm high, palm 80 mm deep): at a
+    60 mm opening the finger centre lines are 33.75 mm either side, the fingertips 8.75 mm ahead
+    of the grasp centre, the palm's face 56.25 mm behind it and the wrist 40 mm further back."""
+    quarter_turn = np.eye(4)  # gripper x -> world y, y -> world -x, z -> z, centre at (0.1, 0.2, 0.3)
+    quarter_turn[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    quarter_turn[:3, 3] = [0.1, 0.2, 0.3]
+    segments = hand_outline_segments(GripperGeometry(), np.stack([quarter_turn, np.eye(4)]), [0.06, 0.10])
+    assert segments.shape == (2, 4, 2, 3)
+    finger_left, finger_right, palm_bar, wrist = segments[0]
+    np.testing.assert_allclose(finger_left, [[0.1, 0.16625, 0.30875], [0.1, 0.16625, 0.24375]], atol=1e-12)
+    np.testing.assert_allclose(finger_right, [[0.1, 0.23375, 0.30875], [0.1, 0.23375, 0.24375]], atol=1e-12)
+    np.testing.assert_allclose(palm_bar, [[0.1, 0.16625, 0.24375], [0.1, 0.23375, 0.24375]], atol=1e-12)
+    np.testing.assert_allclose(wrist, [[0.1, 0.2, 0.24375], [0.1, 0.2, 0.20375]], atol=1e-12)
+    np.testing.assert_allclose(segments[1, :2, 0], [[-0.05375, 0, 0.00875], [0.05375, 0, 0.00875]], atol=1e-12)
+    with pytest.raises(InputError, match="one entry per pose"):
+        hand_outline_segments(GripperGeometry(), np.eye(4)[None], [0.06, 0.08])
+
+
+def test_table_points_are_grey_and_the_object_coloured():
+    """A table 10 cm below the only grasp: table_z is -0.1 m in the view frame; a point 5 mm above
+    it is the table's (grey), one 5 cm above is the object's."""
+    data = {"grasps": [{"pose": np.eye(4).tolist(), "score": 0.8}], "meta": {"table_plane": [0.0, 0.0, 2.0, 0.2]}}
+    scene = scene_from_dict(data)
+    z = table_z(scene, world2view(scene))
+    assert z == pytest.approx(-0.1)
+    xyz = np.array([[0.0, 0.0, -0.095], [0.0, 0.0, -0.05], [0.01, 0.0, -0.04]])
+    rgb, is_object = point_colors(xyz, None, z)
+    assert is_object.tolist() == [False, True, True]
+    np.testing.assert_allclose(rgb[0], TABLE_GREY)
+    assert not np.allclose(rgb[1:], TABLE_GREY, atol=0.05)
+    own = np.full((3, 3), 0.9)
+    rgb, is_object = point_colors(xyz, own, None)  # no table: every point is the object's, in its own colour
+    assert is_object.all()
+    np.testing.assert_allclose(rgb, own)
+
+
+def test_screen_axes_look_from_azimuth_and_elevation():
+    """Azimuth 0, elevation 0 looks along -x of the view frame: right is +y, up +z."""
+    np.testing.assert_allclose(screen_axes(0.0, 0.0), [[0, 1, 0], [0, 0, 1], [1, 0, 0]], atol=1e-12)
+    S = screen_axes(-60.0, 35.0)
+    np.testing.assert_allclose(S @ S.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(S) == pytest.approx(1.0)
+    assert S[2, 2] == pytest.approx(np.sin(np.radians(35.0)))
+
+
+def test_hand_parts_behind_points_are_hidden():
+    """A wall of points 1 mm apart at depth 0 over [0, 1] cm square hides what lies 5 cm behind it,
+    not what lies in front of it, on it, or beside it."""
+    grid = np.stack(np.meshgrid(np.arange(11) * 0.001, np.arange(11) * 0.001), axis=-1).reshape(-1, 2)
+    hidden = _occlusion(np.column_stack([grid, np.zeros(len(grid))]), cell_m=0.001, tolerance_m=0.002)
+    probes = np.array([[0.005, 0.005, -0.05], [0.005, 0.005, 0.05], [0.005, 0.005, -0.001], [0.03, 0.005, -0.05]])
+    assert hidden(probes).tolist() == [True, False, False, False]
+
+
 def test_view_frame_has_z_along_the_table_normal(detection):
     result, cloud = detection
     T = world2view(scene_from_result(result, cloud))
@@ -73,6 +132,19 @@ def test_html_is_self_contained(detection, tmp_path):
     assert data["plane"] is not None
 
 
+def test_html_colours_the_table_grey(detection):
+    result, cloud = detection
+    scene = scene_from_result(result, cloud)
+    data = json.loads(re.search(r'id="ng-data">(.*?)</script>', html_document(scene), re.S).group(1))
+    xyz = points_xyz(data["points"])
+    rgb = np.frombuffer(base64.b64decode(data["points"]["rgb"]), dtype=np.uint8).reshape(-1, 3) / 255
+    height = xyz[:, 2] - table_z(scene, world2view(scene))
+    on_table, on_box = height < 0.5 * TABLE_BAND_M, height > 1.5 * TABLE_BAND_M
+    assert on_table.any() and on_box.any()
+    np.testing.assert_allclose(rgb[on_table], np.broadcast_to(TABLE_GREY, rgb[on_table].shape), atol=0.01)
+    assert np.abs(rgb[on_box] - TABLE_GREY).max(axis=1).min() > 0.05
+
+
 def test_html_subsamples_large_clouds(detection):
     result, cloud = detection
     text = html_document(scene_from_result(result, cloud), max_points=1000)
@@ -89,8 +161,12 @@ def test_png_is_written_and_not_blank(detection, tmp_path):
     image = imread(path)
     assert image.shape[0] >= 500 and image.shape[1] >= 500
     assert image[..., :3].std() > 0.05
-    green = (image[..., 1] > image[..., 0] + 0.2) & (image[..., 1] > image[..., 2] + 0.2)
-    assert green.mean() > 0.01  # the grippers of the green band are drawn
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    green = (g > r + 0.2) & (g > b + 0.2)
+    assert green.mean() > 0.003  # the hands of the green band are drawn
+    assert ((b > r + 0.2) & (b > g + 0.1)).mean() > 0.01  # the object, blue by height
+    grey = np.all(np.abs(image[..., :3] - TABLE_GREY) < 0.03, axis=-1)
+    assert grey.mean() > 0.002  # the table
 
 
 def test_scene_from_json_matches_the_result(detection, grasps_file):

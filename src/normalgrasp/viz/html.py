@@ -22,13 +22,13 @@ import numpy as np
 from ..errors import InputError
 from ..io import write_atomic
 from ..ranking import BANDS
-from .scene import REASON_COLORS, Scene, box_corners, height_colors, point_spacing, subsample, view_direction, world2view
+from .scene import (REASON_COLORS, TABLE_BAND_M, Scene, box_corners, point_colors, point_spacing, subsample, table_z,
+                    view_direction, world2view)
 
 MAX_POINTS = 60_000
 MAX_NORMALS = 4_000
 NORMAL_LENGTH_M = 0.01
 PLANE_MARGIN_M = 0.03
-PLANE_BAND_M = 0.01
 
 
 def write_html(scene: Scene, path, max_points: int = MAX_POINTS) -> None:
@@ -90,15 +90,15 @@ def _payload(scene: Scene, max_points: int) -> dict:
 
 
 def _points_payload(scene: Scene, xyz_view: np.ndarray, keep: np.ndarray) -> dict:
-    """Points (m, view frame) quantised to uint16 on their bounding box, colours as uint8,
-    a subsample of normals as int8, and a splat size from the mean point spacing."""
+    """Points (m, view frame) quantised to uint16 on their bounding box, colours as uint8 (the
+    table's grey, see :func:`~.scene.point_colors`), a subsample of normals as int8, and a splat
+    size from the mean point spacing."""
+    to_view = world2view(scene)
     lo, hi = xyz_view.min(axis=0), xyz_view.max(axis=0)
     scale = np.maximum(hi - lo, 1e-9) / 65535.0
     q = np.round((xyz_view - lo) / scale).astype("<u2")
-    if scene.colors is not None:
-        rgb = np.asarray(scene.colors)[keep]
-    else:
-        rgb = height_colors(xyz_view[:, 2])
+    colors = None if scene.colors is None else np.asarray(scene.colors)[keep]
+    rgb, _ = point_colors(xyz_view, colors, table_z(scene, to_view))
     rgb8 = np.clip(np.round(255 * rgb), 0, 255).astype(np.uint8)
     out = {
         "count": int(len(q)), "origin": _rounded(lo, 6), "scale": [float(s) for s in scale],
@@ -107,7 +107,6 @@ def _points_payload(scene: Scene, xyz_view: np.ndarray, keep: np.ndarray) -> dic
     }
     if scene.normals_world is not None:
         stride = max(1, -(-len(q) // MAX_NORMALS))
-        to_view = world2view(scene)
         normals = np.asarray(scene.normals_world)[keep[::stride]] @ to_view[:3, :3].T
         out["normals"] = _b64(np.clip(np.round(127 * normals), -127, 127).astype(np.int8))
         out["normalStride"] = stride
@@ -125,12 +124,9 @@ def _plane_quad(scene: Scene, to_view: np.ndarray, points: "dict | None", radius
     on it stay in front: the extent of the points on the table plus a margin, else 3 grasp radii."""
     if scene.plane is None:
         return None
-    n = scene.plane[:3]
-    norm = np.linalg.norm(n)
-    origin_world = -to_view[:3, :3].T @ to_view[:3, 3]
-    z = -(n @ origin_world + scene.plane[3]) / norm - 0.001
+    z = table_z(scene, to_view) - 0.001
     xyz = points_xyz(points) if points else np.zeros((0, 3))
-    on_plane = xyz[np.abs(xyz[:, 2] - z) < PLANE_BAND_M, :2]
+    on_plane = xyz[np.abs(xyz[:, 2] - z) < TABLE_BAND_M, :2]
     if len(on_plane) >= 3:
         lo, hi = np.percentile(on_plane, [1, 99], axis=0)
         lo, hi = lo - PLANE_MARGIN_M, hi + PLANE_MARGIN_M

@@ -25,6 +25,10 @@ BOX_EDGES = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0,
 REASON_COLORS = {"below table plane": (0.85, 0.2, 0.2), "hand hits points": (0.55, 0.55, 0.55),
                  "far pad in occluded space": (0.6, 0.3, 0.8), "outside approach cone": (0.2, 0.5, 0.9)}
 OTHER_REASON_COLOR = (0.55, 0.55, 0.55)
+HAND_SEGMENTS = ("finger_left", "finger_right", "palm_bar", "wrist")
+WRIST_FRACTION = 0.5  # the wrist stem of a hand outline is this fraction of the palm's depth (z) long
+TABLE_BAND_M = 0.01  # points at most this far above the table plane are the table's
+TABLE_GREY = (0.68, 0.68, 0.68)
 
 
 @dataclass(frozen=True)
@@ -170,6 +174,70 @@ def box_corners(gripper: GripperGeometry, grasps2world: np.ndarray, openings: np
         local = np.stack([boxes[name][0] + CORNER_SIGNS * boxes[name][1] for name in BOX_NAMES])
         out[i] = local @ T[:3, :3].T + T[:3, 3]
     return out
+
+
+def hand_outline_segments(gripper: GripperGeometry, grasps2world: np.ndarray, openings: np.ndarray) -> np.ndarray:
+    """Each grasp's hand as a line drawing at its opening, as GPD and graspnetAPI draw hands.
+
+    In the gripper frame (x closing, z approach, origin the grasp centre), the segments are, in
+    :data:`HAND_SEGMENTS` order: the centre lines of the left and right fingers from the
+    fingertips ``(-(opening + finger_thickness) / 2, 0, fingertip_z)`` and ``(+..., 0, fingertip_z)``
+    back to the palm's front face (``z = palm_front_z``); the palm bar joining the two fingers
+    there; and the wrist, from the bar's middle back along -z for :data:`WRIST_FRACTION` of the
+    palm's depth (``palm_size[2]``).
+
+    grasps2world : (k, 4, 4) gripper2world poses; openings : (k,) metres.
+    Returns (k, 4, 2, 3) segment end points in the world frame, metres; each finger segment
+    starts at its fingertip, the bar runs from left to right, the wrist from the bar backwards.
+    """
+    grasps2world = np.asarray(grasps2world, dtype=float).reshape(-1, 4, 4)
+    openings = np.asarray(openings, dtype=float).reshape(-1)
+    if len(openings) != len(grasps2world):
+        raise InputError(f"openings must have one entry per pose ({len(grasps2world)}), got {len(openings)}")
+    x = 0.5 * (openings + gripper.finger_thickness)  # (k,) finger centre lines
+    front, tip = gripper.palm_front_z, gripper.fingertip_z
+    local = np.zeros((len(openings), len(HAND_SEGMENTS), 2, 3))
+    local[:, 0, :, 0], local[:, 0, :, 2] = -x[:, None], (tip, front)
+    local[:, 1, :, 0], local[:, 1, :, 2] = x[:, None], (tip, front)
+    local[:, 2, :, 0], local[:, 2, :, 2] = np.stack([-x, x], axis=1), front
+    local[:, 3, :, 2] = (front, front - WRIST_FRACTION * gripper.palm_size[2])
+    return np.einsum("kij,ksej->ksei", grasps2world[:, :3, :3], local) + grasps2world[:, None, None, :3, 3]
+
+
+def table_z(scene: Scene, to_view: np.ndarray) -> "float | None":
+    """z (m) of the table plane in the view frame ``to_view`` (4, 4) of :func:`world2view`, or
+    None without a table."""
+    if scene.plane is None:
+        return None
+    normal = scene.plane[:3]
+    origin_world = -to_view[:3, :3].T @ to_view[:3, 3]
+    return float(-(normal @ origin_world + scene.plane[3]) / np.linalg.norm(normal))
+
+
+def above_table(xyz_view: np.ndarray, z_table: "float | None") -> np.ndarray:
+    """(n,) bool: which of ``xyz_view`` (n, 3) (view frame, metres) are the object's, more than
+    :data:`TABLE_BAND_M` above the table at ``z_table`` (m); all of them without a table (None)."""
+    if z_table is None:
+        return np.ones(len(xyz_view), dtype=bool)
+    return xyz_view[:, 2] > z_table + TABLE_BAND_M
+
+
+def point_colors(xyz_view: np.ndarray, colors: "np.ndarray | None",
+                 z_table: "float | None") -> tuple[np.ndarray, np.ndarray]:
+    """How a view colours points: the table's grey, the object's (:func:`above_table`) in their
+    own ``colors`` (n, 3) in [0, 1], or without them by height on :func:`height_colors`.
+
+    xyz_view : (n, 3) points in the view frame, metres; z_table : the table's z there (m), or
+    None. Returns ((n, 3) RGB in [0, 1], (n,) bool: is the object's).
+    """
+    is_object = above_table(xyz_view, z_table)
+    rgb = np.empty((len(xyz_view), 3))
+    rgb[~is_object] = TABLE_GREY
+    if colors is None:
+        rgb[is_object] = height_colors(xyz_view[is_object, 2])
+    else:
+        rgb[is_object] = np.asarray(colors, dtype=float)[is_object]
+    return rgb, is_object
 
 
 def world2view(scene: Scene) -> np.ndarray:
