@@ -152,3 +152,32 @@ def test_thesis_preset_turns_every_addition_off():
     assert thesis.collision.palm_margin == thesis.collision.finger_margin == thesis.collision.pad_back_margin == 0
     assert thesis.robustness.perturbations == 0 and not thesis.sampling.search_depth
     assert not thesis.contacts.discount_guessed and thesis.ranking.spread_radius == 0
+
+
+def test_contact_area_of_a_full_pad_and_the_gravity_lever_of_a_grasp_off_the_balance_point():
+    from normalgrasp.holding import contact_area, gravity_lever
+
+    g = GripperGeometry()
+    ys, zs = np.meshgrid(np.arange(-g.pad_width / 2, g.pad_width / 2, 0.0005), np.arange(-g.pad_height / 2, g.pad_height / 2, 0.0005))
+    full = contact_area(np.c_[ys.ravel(), zs.ravel()])
+    assert 0.8 < full / (g.pad_width * g.pad_height) < 1.4  # to about a 2 mm cell around the edge
+    assert contact_area(np.c_[ys.ravel(), np.zeros(ys.size)]) < 0.15 * full  # a pad on an edge: a strip
+    # a 20 cm bar along y, closing across it (x), top-down: held 8 cm from its middle, or at it
+    pose = grasps2world_from_axes([[0.0, 0.08, 0.02]], [[1.0, 0.0, 0.0]], [[0.0, 0.0, -1.0]])[0]
+    contacts = np.array([[-0.02, 0.08, 0.02], [0.02, 0.08, 0.02]])
+    up = np.array([0.0, 0.0, 1.0])
+    assert gravity_lever(pose, contacts, np.array([0.0, 0.0, 0.02]), up) == pytest.approx(0.08)
+    assert gravity_lever(pose, contacts - [0, 0.08, 0], np.array([0.0, 0.0, 0.02]), up) == pytest.approx(0.0, abs=1e-12)
+    # the object's weight below the axis, on it: no torque about the axis
+    assert gravity_lever(pose, contacts, np.array([0.0, 0.08, -0.03]), up) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_detect_reports_contact_areas_and_gravity_levers():
+    points, normals = scenes.box_on_table((0.05, 0.07, 0.10))
+    result = detect(points, normals, viewpoint_world=[0.5, 0.0, 0.6])
+    g = result.config.gripper
+    assert result.contact_areas.shape == (len(result), 2)
+    assert np.all(result.contact_areas > 0.3 * g.pad_width * g.pad_height)  # flat faces: most of each pad
+    assert np.all(result.gravity_levers < 0.06)  # within the box's half height of its centroid
+    grasp = result.to_dict()["grasps"][0]
+    assert len(grasp["contact_areas"]) == 2 and grasp["gravity_lever"] >= 0

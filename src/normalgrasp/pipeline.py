@@ -22,6 +22,7 @@ from .config import DetectorConfig
 from .contacts import STATUS, candidates_from_contacts, close_at_depths, close_fingers, close_one
 from .errors import InputError
 from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
+from .holding import contact_area, gravity_lever
 from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals
 from .preprocess import preprocess
@@ -58,6 +59,8 @@ class GraspResult:
     guessed_contacts : (k,) bool, a pad's contacts include points guessed by completion
     friction_cone : (k,) of the perturbed poses that hold, the fraction whose contacts are
         antipodal within the pads' friction cone (NaN without the robustness stage)
+    contact_areas : (k, 2) m^2, each pad's face covered by its contact points (:mod:`normalgrasp.holding`)
+    gravity_levers : (k,) m, gravity's lever arm about the grasp axis from the object's centroid
     """
 
     grasps2world: np.ndarray
@@ -77,6 +80,8 @@ class GraspResult:
     robust_scores: "np.ndarray | None" = None
     guessed_contacts: "np.ndarray | None" = None
     friction_cone: "np.ndarray | None" = None
+    contact_areas: "np.ndarray | None" = None
+    gravity_levers: "np.ndarray | None" = None
 
     def __post_init__(self):
         k = len(self.scores)
@@ -88,6 +93,10 @@ class GraspResult:
             self.guessed_contacts = np.zeros(k, bool)
         if self.friction_cone is None:
             self.friction_cone = np.full(k, np.nan)
+        if self.contact_areas is None:
+            self.contact_areas = np.full((k, 2), np.nan)
+        if self.gravity_levers is None:
+            self.gravity_levers = np.full(k, np.nan)
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -130,6 +139,8 @@ class GraspResult:
                 "confidence": _f(confidences[r]),
                 "guessed_contacts": bool(self.guessed_contacts[r]),
                 "friction_cone": None if np.isnan(self.friction_cone[r]) else _f(self.friction_cone[r]),
+                "contact_areas": [None if np.isnan(a) else _f(a) for a in self.contact_areas[r]],
+                "gravity_lever": None if np.isnan(self.gravity_levers[r]) else _f(self.gravity_levers[r]),
                 "separation": None if not np.isfinite(gaps[r]) else _f(gaps[r]),
                 "width": _f(self.widths[r]),
                 "opening": _f(self.openings[r]),
@@ -437,16 +448,22 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     best = cands.take(kept)
     starts = best.sample_points()
     contacts_world = np.zeros((len(kept), 2, 3))
+    areas, levers = np.zeros((len(kept), 2)), np.zeros(len(kept))
+    point_objects = np.concatenate([object_ids, added_ids])
+    targets = object_ids[chosen[best.sample]]
     for r in range(len(kept)):
         T = kept_poses[r]
         _, _, _, left, right = close_one(points_world, starts[r], T[:3, 0], T[:3, 1], T[:3, 2],
                                          widths[best.width_index[r]], g, config.contacts)
         contacts_world[r] = [points_world[left].mean(axis=0), points_world[right].mean(axis=0)]
+        areas[r] = [contact_area((points_world[side] - T[:3, 3]) @ T[:3, 1:3]) for side in (left, right)]
+        centre_of_mass = points_world[point_objects == targets[r]].mean(axis=0) if targets[r] >= 0 else T[:3, 3]
+        levers[r] = gravity_lever(T, contacts_world[r], centre_of_mass, up)
     return GraspResult(kept_poses, best.widths, best.openings, best.scores, contacts_world,
                        np.maximum(object_ids[chosen[best.sample]], 0), None, rep.stages, config,
                        cloud.source, plane, cloud.camera_position_world, result_rejected,
                        robustness=robust, robust_scores=robust_scores, guessed_contacts=best.completed,
-                       friction_cone=cone)
+                       friction_cone=cone, contact_areas=areas, gravity_levers=levers)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
