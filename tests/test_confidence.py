@@ -157,3 +157,27 @@ def test_fit_script_writes_a_model_and_evaluates_it(tmp_path, capsys):
     assert "| bin | count | mean predicted | observed |" in out and "1 attempt(s) without the calibration fields" in out
     assert script.main([str(tmp_path / "run"), "--evaluate-only", str(model_path)]) == 0
     assert script.main([str(tmp_path / "nowhere"), "-o", str(model_path)]) == InputError.exit_code
+
+
+def test_isotonic_recalibration_is_monotone_with_blocks_of_twenty_and_fixes_a_too_smooth_logistic():
+    rng = np.random.default_rng(5)
+    n = 4000
+    score = rng.uniform(0, 1, n)
+    # success is a step: grasps scoring over 0.7 succeed 95 times in 100, the rest 10 in 100
+    success = rng.uniform(0, 1, n) < np.where(score > 0.7, 0.95, 0.10)
+    X = confidence.features(score, np.ones(n), np.zeros(n, bool), np.full(n, 0.05), np.full(n, 0.07), 0.1)
+    model = confidence.fit(X, success)
+    knots_z, knots_p = np.asarray(model["isotonic"]["z"]), np.asarray(model["isotonic"]["p"])
+    assert np.all(np.diff(knots_z) >= 0) and np.all(np.diff(knots_p) >= 0)
+    z_block, p_block = confidence.isotonic(np.arange(55.0), np.r_[np.zeros(30), np.ones(25)])
+    assert p_block.tolist() == [0.0, 1.0]
+    z_block, p_block = confidence.isotonic(np.arange(45.0), np.r_[np.zeros(30), np.ones(15)])
+    assert p_block.tolist() == [pytest.approx(1 / 3)]  # 15 successes are too few for a step of their own
+    grid = np.linspace(0, 1, 101)
+    p = confidence.predict(grid, np.ones(101), np.zeros(101, bool), np.full(101, 0.05), np.full(101, 0.07), 0.1, model)
+    assert np.all(np.diff(p) >= 0)
+    assert abs(p[90] - 0.95) < 0.05 and abs(p[40] - 0.10) < 0.05  # the step, not a logistic blur across it
+    for row in confidence.reliability(confidence.predict(score, np.ones(n), np.zeros(n, bool), np.full(n, 0.05),
+                                                          np.full(n, 0.07), 0.1, model), success):
+        if row["count"] >= 200:
+            assert abs(row["observed"] - row["mean_predicted"]) < 0.1

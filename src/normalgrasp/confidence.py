@@ -2,12 +2,16 @@
 
 A logistic regression on four features of a grasp (:data:`FEATURES`), fitted on the attempts
 recorded by ``normalgrasp sim`` (``benchmarks/fit_confidence.py``) and shipped as
-``normalgrasp/data/confidence.json``::
+``normalgrasp/data/confidence.json``, then recalibrated by isotonic regression (pool adjacent
+violators, blocks of at least :data:`MIN_BLOCK` grasps) of the observed successes on its linear
+predictor ``z = intercept + features @ coefficients``::
 
-    confidence = 1 / (1 + exp(-(intercept + features @ coefficients)))
+    confidence = interp(z, isotonic z, isotonic p)
 
-The model is monotone non-decreasing in score and in robustness: their coefficients are
-constrained to be >= 0 in the fit. NumPy only.
+The logistic form alone was too smooth for what the benchmark shows: grasps it put at 0.4-0.6
+succeeded one time in ten, those it put at 0.85 nine in ten. The model is monotone
+non-decreasing in score and in robustness: their coefficients are constrained to be >= 0 in the
+fit, and the isotonic map never falls. NumPy only.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ MONOTONE = ("score", "robustness")  # coefficients constrained to >= 0
 L2 = 1.0  # penalty on the squared coefficients (not the intercept), in units of the log-likelihood
 NEWTON_TOL = 1e-10  # the fit stops when no parameter changes by more than this
 NEWTON_ITERATIONS = 100
+MIN_BLOCK = 20  # grasps per step of the isotonic map at least: no step rests on a handful of trials
 
 
 def features(scores, robustness, guessed, widths, openings, max_opening) -> np.ndarray:
@@ -82,11 +87,32 @@ def fit(features: np.ndarray, successes, fitted_on=None, l2: float = L2) -> dict
         if not negative:
             break
         free[min(negative, key=lambda i: coefficients[i])] = False
+    knots_z, knots_p = isotonic(intercept + X @ coefficients, y)
     return {
         "schema": SCHEMA, "features": list(FEATURES), "coefficients": [float(c) for c in coefficients],
         "intercept": float(intercept), "monotone": list(MONOTONE), "l2": float(l2),
+        "isotonic": {"z": [float(v) for v in knots_z], "p": [float(v) for v in knots_p]},
         "grasps": int(len(y)), "successes": int(y.sum()), "fitted_on": fitted_on,
     }
+
+
+def isotonic(z: np.ndarray, y: np.ndarray, min_block: int = MIN_BLOCK) -> tuple:
+    """Knots ``(z (b,), p (b,))`` of the non-decreasing step fit of ``y`` on ``z`` (pool adjacent
+    violators), each step holding at least ``min_block`` rows (smaller ones merged into a
+    neighbour); ``p`` is each step's success rate, ``z`` its mean predictor."""
+    order = np.argsort(z, kind="stable")
+    blocks = [[float(y[i]), float(z[i]), 1] for i in order]  # [sum y, sum z, count]
+    merged: list = []
+    for b in blocks:
+        merged.append(b)
+        while len(merged) > 1 and (merged[-2][0] / merged[-2][2] >= merged[-1][0] / merged[-1][2]
+                                   or merged[-2][2] < min_block):
+            top = merged.pop()
+            merged[-1] = [merged[-1][k] + top[k] for k in range(3)]
+    while len(merged) > 1 and merged[-1][2] < min_block:  # the last block too
+        top = merged.pop()
+        merged[-1] = [merged[-1][k] + top[k] for k in range(3)]
+    return np.array([b[1] / b[2] for b in merged]), np.array([b[0] / b[2] for b in merged])
 
 
 def _newton(X: np.ndarray, y: np.ndarray, l2: float) -> tuple:
@@ -132,7 +158,10 @@ def predict(scores, robustness, guessed, widths, openings, max_opening, model: "
     """
     model = load_model() if model is None else _checked(model, "the given model")
     X = features(scores, robustness, guessed, widths, openings, max_opening)
-    return _sigmoid(model["intercept"] + X @ np.asarray(model["coefficients"], float))
+    z = model["intercept"] + X @ np.asarray(model["coefficients"], float)
+    if "isotonic" in model:
+        return np.interp(z, model["isotonic"]["z"], model["isotonic"]["p"])
+    return _sigmoid(z)
 
 
 def shipped_path():
@@ -177,6 +206,15 @@ def _checked(model, source: str) -> dict:
         raise bad(f"need {len(FEATURES)} finite coefficients and a finite intercept")
     if any(coefficients[FEATURES.index(name)] < 0 for name in MONOTONE):
         raise bad(f"the coefficients of {', '.join(MONOTONE)} must be >= 0")
+    if "isotonic" in model:
+        try:
+            kz, kp = (np.asarray(model["isotonic"][k], float) for k in ("z", "p"))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise bad(f"isotonic must hold lists z and p ({type(exc).__name__}: {exc})") from None
+        if kz.ndim != 1 or kz.shape != kp.shape or len(kz) == 0 or not (np.all(np.isfinite(kz)) and np.all(np.isfinite(kp))):
+            raise bad("isotonic z and p must be equal-length lists of finite numbers")
+        if np.any(np.diff(kz) < 0) or np.any(np.diff(kp) < 0) or kp.min() < 0 or kp.max() > 1:
+            raise bad("isotonic z and p must be non-decreasing, p within [0, 1]")
     return model
 
 
