@@ -99,7 +99,8 @@ def fit(features: np.ndarray, successes, fitted_on=None, l2: float = L2) -> dict
 def isotonic(z: np.ndarray, y: np.ndarray, min_block: int = MIN_BLOCK) -> tuple:
     """Knots ``(z (b,), p (b,))`` of the non-decreasing step fit of ``y`` on ``z`` (pool adjacent
     violators), each step holding at least ``min_block`` rows (smaller ones merged into a
-    neighbour); ``p`` is each step's success rate, ``z`` its mean predictor."""
+    neighbour); ``p`` is each step's success rate with a uniform prior (never exactly 0 or 1),
+    ``z`` its mean predictor."""
     order = np.argsort(z, kind="stable")
     blocks = [[float(y[i]), float(z[i]), 1] for i in order]  # [sum y, sum z, count]
     merged: list = []
@@ -112,7 +113,9 @@ def isotonic(z: np.ndarray, y: np.ndarray, min_block: int = MIN_BLOCK) -> tuple:
     while len(merged) > 1 and merged[-1][2] < min_block:  # the last block too
         top = merged.pop()
         merged[-1] = [merged[-1][k] + top[k] for k in range(3)]
-    return np.array([b[1] / b[2] for b in merged]), np.array([b[0] / b[2] for b in merged])
+    # each step's rate with a uniform prior ((s + 1) / (n + 2)): 0 of 20 is not a certainty
+    rates = np.maximum.accumulate([(b[0] + 1.0) / (b[2] + 2.0) for b in merged])
+    return np.array([b[1] / b[2] for b in merged]), rates
 
 
 def _newton(X: np.ndarray, y: np.ndarray, l2: float) -> tuple:
