@@ -198,11 +198,17 @@ class GraspResult:
         """A short ranked table for the terminal."""
         if not len(self):
             return f"no grasp: {self.reason}"
-        lines = [f"{'rank':>4} {'score':>6} {'band':<11} {'width mm':>8} {'x':>8} {'y':>8} {'z':>8}  approach"]
+        confidences = self.confidences
+        lines = [f"{'rank':>4} {'score':>6} {'band':<11} {'robust':>6} {'conf':>5} {'width mm':>8} "
+                 f"{'x':>8} {'y':>8} {'z':>8}  approach"]
         for r in range(len(self)):
             p, a = self.grasps2world[r, :3, 3], self.grasps2world[r, :3, 2]
-            lines.append(f"{r + 1:>4} {self.scores[r]:6.3f} {band(self.scores[r]):<11} {1000 * self.widths[r]:8.1f} "
+            guess = "*" if self.guessed_contacts[r] else " "
+            lines.append(f"{r + 1:>4} {self.scores[r]:6.3f} {band(self.scores[r]):<11} {self.robustness[r]:6.2f} "
+                         f"{confidences[r]:5.2f} {1000 * self.widths[r]:7.1f}{guess} "
                          f"{p[0]:8.3f} {p[1]:8.3f} {p[2]:8.3f}  ({a[0]:+.2f} {a[1]:+.2f} {a[2]:+.2f})")
+        if self.guessed_contacts.any():
+            lines.append("* a contact guessed by completion: the width is uncertain")
         return "\n".join(lines)
 
 
