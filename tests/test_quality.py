@@ -181,3 +181,16 @@ def test_detect_reports_contact_areas_and_gravity_levers():
     assert np.all(result.gravity_levers < 0.06)  # within the box's half height of its centroid
     grasp = result.to_dict()["grasps"][0]
     assert len(grasp["contact_areas"]) == 2 and grasp["gravity_lever"] >= 0
+
+
+def test_ranking_by_confidence_orders_by_the_calibrated_success_rate():
+    from normalgrasp.errors import ConfigError
+
+    points, normals = scenes.box_on_table((0.05, 0.07, 0.10))
+    config = DetectorConfig().replace(ranking={"key": "confidence"})
+    result = detect(points, normals, config, viewpoint_world=[0.5, 0.0, 0.6])
+    assert len(result) > 0 and np.all(np.diff(result.confidences) <= 1e-12)
+    default = detect(points, normals, viewpoint_world=[0.5, 0.0, 0.6])
+    assert np.all(np.diff(default.robust_scores) <= 1e-12)
+    with pytest.raises(ConfigError):
+        DetectorConfig().replace(ranking={"key": "luck"})

@@ -426,8 +426,14 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         robust_scores = cands.scores[kept]
     rep.stage("robustness", len(kept), int((robust > 0).sum()), perturbations=config.robustness.perturbations)
     groups_kept = object_ids[chosen[cands.sample[kept]]] if config.ranking.per_object else None
+    keys = robust_scores
+    if config.ranking.key == "confidence" and len(kept):
+        from .confidence import predict
+
+        keys = predict(cands.scores[kept], robust, cands.completed[kept], cands.widths[kept], cands.openings[kept],
+                       g.max_opening)
     steady = np.flatnonzero(robust >= config.robustness.min_robustness)
-    final = steady[spread(kept_poses[steady], robust_scores[steady], config.ranking, radius,
+    final = steady[spread(kept_poses[steady], keys[steady], config.ranking, radius,
                           None if groups_kept is None else groups_kept[steady])]
     n_pool = len(kept)
     kept, kept_poses, robust, robust_scores, cone = (a[final] for a in (kept, kept_poses, robust, robust_scores, cone))

@@ -16,6 +16,9 @@ BANDS = (  # (lower score bound, name, RGB in [0, 1]) -- thesis Table 4.1
 )
 
 
+RANKING_KEYS = ("robust_score", "confidence")
+
+
 @dataclass(frozen=True)
 class RankingParams:
     """top_k : grasps returned (thesis: 10). min_score : lowest score returned.
@@ -27,7 +30,9 @@ class RankingParams:
     re-ranking, a grasp whose centre lies within ``spread_radius`` of a better one and whose
     closing axis is within ``spread_angle`` of that one's (either sign) touches the object in
     nearly the same places and is left out, so that the top k are alternatives a robot can fall
-    back on, not the same grasp ten times (0 keeps them)."""
+    back on, not the same grasp ten times (0 keeps them).
+    key : what the final order sorts by: 'robust_score' (default) or 'confidence' (the shipped
+    calibration's success rate, :mod:`normalgrasp.confidence`; experimental)."""
 
     top_k: int = 10
     per_object: bool = False
@@ -36,6 +41,7 @@ class RankingParams:
     dedupe_angle: float = 0.2618
     spread_radius: "float | None" = None
     spread_angle: float = 0.5236
+    key: str = "robust_score"
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -44,6 +50,8 @@ class RankingParams:
             raise ConfigError(f"ranking.top_k must be >= 1, got {self.top_k}")
         if self.dedupe_distance < 0 or self.dedupe_angle < 0:
             raise ConfigError("ranking.dedupe_distance and dedupe_angle must be >= 0")
+        if self.key not in RANKING_KEYS:
+            raise ConfigError(f"ranking.key must be one of {', '.join(RANKING_KEYS)}, got {self.key!r}")
         if (self.spread_radius is not None and self.spread_radius < 0) or self.spread_angle < 0:
             raise ConfigError("ranking.spread_radius (m) and spread_angle (rad) must be >= 0")
 
