@@ -76,8 +76,7 @@ class Candidates:
     """Grasp candidates that closed on two contacts.
 
     widths : (n,) contact width, m; openings : (n,) pre-grasp opening, m; scores : (n,);
-    completed : (n,) bool, a pad touches points added by completion; guessed_fraction : (n,) the
-    share of the contact points that completion added; shift : (n,) how far (m) the grasp centre
+    completed : (n,) bool, a pad touches points added by completion; shift : (n,) how far (m) the grasp centre
     lies from the sample along the closing axis; sample, rotation, width_index : (n,) int, where
     each came from; depth : (n,) how far (m) the hand is drawn back along its approach from the
     centred pad (:func:`normalgrasp.sampling.depth_variants`). Poses are built on demand
@@ -93,7 +92,6 @@ class Candidates:
     rotation: np.ndarray
     width_index: np.ndarray
     depth: np.ndarray
-    guessed_fraction: np.ndarray
     frames: tuple = ()  # (samples_world, x, u, v, rotations), shared by every candidate
 
     def __len__(self) -> int:
@@ -111,20 +109,23 @@ class Candidates:
     def sample_points(self, index=None) -> np.ndarray:
         """Where each candidate's left pad starts closing, ``(m, 3)`` world: its sample, drawn back
         by ``depth`` along the approach."""
-        samples_world, x, u, v, rotations = self.frames
         index = np.arange(len(self)) if index is None else np.asarray(index)
+        return self._starts(index)[0]
+
+    def _starts(self, index: np.ndarray):
+        """``(starts (m, 3), approach (m, 3))`` world of the candidates ``index``."""
+        samples_world, x, u, v, rotations = self.frames
         i = self.sample[index]
         _, approach = rotation_basis(u[i], v[i], rotations, self.rotation[index])
-        return samples_world[i] - self.depth[index][:, None] * approach
+        return samples_world[i] - self.depth[index][:, None] * approach, approach
 
     def poses(self, index=None) -> np.ndarray:
         """gripper2world ``(m, 4, 4)`` of the candidates ``index`` (default all)."""
         samples_world, x, u, v, rotations = self.frames
         index = np.arange(len(self)) if index is None else np.asarray(index)
-        i, j = self.sample[index], self.rotation[index]
-        _, approach = rotation_basis(u[i], v[i], rotations, j)
-        centre = samples_world[i] + self.shift[index][:, None] * x[i] - self.depth[index][:, None] * approach
-        return grasps2world_from_axes(centre, x[i], approach)
+        i = self.sample[index]
+        starts, approach = self._starts(index)
+        return grasps2world_from_axes(starts + self.shift[index][:, None] * x[i], x[i], approach)
 
     def room(self) -> np.ndarray:
         """``(n,)`` room (m) between each pad, at the opening, and its contact."""
@@ -191,7 +192,7 @@ def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v
     guessed = fraction > 0
     clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
     openings = np.minimum(widths + 2 * clearance, gripper.max_opening)
-    return Candidates(widths, openings, scores, guessed, 0.5 * (lo + hi), i, j, k, np.zeros(len(flat)), fraction,
+    return Candidates(widths, openings, scores, guessed, 0.5 * (lo + hi), i, j, k, np.zeros(len(flat)),
                       frames=(samples_world, x, u, v, rotations))
 
 
@@ -202,8 +203,8 @@ def close_at_depths(points_world, normals_world, grid, samples_world, x, u, v, w
                     rotations: int, sample, rotation, depth, virtual=None) -> Candidates:
     """Close the fingers of the pairs (``sample``, ``rotation``) with the hand drawn back by
     ``depth`` (m) along the approach; the candidates refer to the original samples and rotations."""
-    none = Candidates(*(np.zeros(0, t) for t in (float, float, float, bool, float, np.int64, np.int64, np.int64, float,
-                                                 float)), frames=(samples_world, x, u, v, rotations))
+    none = Candidates(*(np.zeros(0, t) for t in (float, float, float, bool, float, np.int64, np.int64, np.int64, float)),
+                      frames=(samples_world, x, u, v, rotations))
     if not len(sample):
         return none
     y, z = rotation_basis(u[sample], v[sample], rotations, rotation)
@@ -216,7 +217,7 @@ def close_at_depths(points_world, normals_world, grid, samples_world, x, u, v, w
                                       n_left, n_right)
     rows = pseudo.sample
     return Candidates(pseudo.widths, pseudo.openings, pseudo.scores, pseudo.completed, pseudo.shift, sample[rows],
-                      rotation[rows], pseudo.width_index, depth[rows], pseudo.guessed_fraction,
+                      rotation[rows], pseudo.width_index, depth[rows],
                       frames=(samples_world, x, u, v, rotations))
 
 

@@ -417,15 +417,15 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     n_free = int(tally[0])
     rep.stage("collision", len(checked), n_free, unchecked=int(len(cands) - len(checked)),
               **{VERDICTS[v].replace(" ", "_"): int(tally[v]) for v in range(1, len(VERDICTS))})
-    robust, robust_scores, cone = evaluate_robustness(points_world, normals_world, virtual,
-                                                np.concatenate([object_ids, added_ids]), grid, kept_poses,
-                                                cands.openings[kept], object_ids[chosen[cands.sample[kept]]], g,
-                                                config.contacts, p, scene.plane, config.robustness, config.seed,
-                                                points_in_cells)
+    point_objects = np.concatenate([object_ids, added_ids])  # the object of every point, seen or completed
+    targets = object_ids[chosen[cands.sample[kept]]]  # the object of every pooled grasp
+    robust, robust_scores, cone = evaluate_robustness(points_world, normals_world, virtual, point_objects, grid,
+                                                      kept_poses, cands.openings[kept], targets, g, config.contacts, p,
+                                                      scene.plane, config.robustness, config.seed, points_in_cells)
     if robust_scores is None:
         robust_scores = cands.scores[kept]
     rep.stage("robustness", len(kept), int((robust > 0).sum()), perturbations=config.robustness.perturbations)
-    groups_kept = object_ids[chosen[cands.sample[kept]]] if config.ranking.per_object else None
+    groups_kept = targets if config.ranking.per_object else None
     keys = robust_scores
     if config.ranking.key == "confidence" and len(kept):
         from .confidence import predict
@@ -436,7 +436,8 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     final = steady[spread(kept_poses[steady], keys[steady], config.ranking, radius,
                           None if groups_kept is None else groups_kept[steady])]
     n_pool = len(kept)
-    kept, kept_poses, robust, robust_scores, cone = (a[final] for a in (kept, kept_poses, robust, robust_scores, cone))
+    kept, kept_poses, robust, robust_scores, cone, targets = (
+        a[final] for a in (kept, kept_poses, robust, robust_scores, cone, targets))
     rep.stage("ranking", n_free, len(kept))
 
     rejected_idx = checked[verdict[checked] > 0][:REJECTED_KEPT]
@@ -461,18 +462,16 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     starts = best.sample_points()
     contacts_world = np.zeros((len(kept), 2, 3))
     areas, levers = np.zeros((len(kept), 2)), np.zeros(len(kept))
-    point_objects = np.concatenate([object_ids, added_ids])
-    targets = object_ids[chosen[best.sample]]
+    centroids = {int(t): points_world[point_objects == t].mean(axis=0) for t in np.unique(targets) if t >= 0}
     for r in range(len(kept)):
         T = kept_poses[r]
         _, _, _, left, right = close_one(points_world, starts[r], T[:3, 0], T[:3, 1], T[:3, 2],
                                          widths[best.width_index[r]], g, config.contacts)
         contacts_world[r] = [points_world[left].mean(axis=0), points_world[right].mean(axis=0)]
         areas[r] = [contact_area((points_world[side] - T[:3, 3]) @ T[:3, 1:3]) for side in (left, right)]
-        centre_of_mass = points_world[point_objects == targets[r]].mean(axis=0) if targets[r] >= 0 else T[:3, 3]
-        levers[r] = gravity_lever(T, contacts_world[r], centre_of_mass, up)
+        levers[r] = gravity_lever(T, contacts_world[r], centroids.get(int(targets[r]), T[:3, 3]), up)
     return GraspResult(kept_poses, best.widths, best.openings, best.scores, contacts_world,
-                       np.maximum(object_ids[chosen[best.sample]], 0), None, rep.stages, config,
+                       np.maximum(targets, 0), None, rep.stages, config,
                        cloud.source, plane, cloud.camera_position_world, result_rejected,
                        robustness=robust, robust_scores=robust_scores, guessed_contacts=best.completed,
                        friction_cone=cone, contact_areas=areas, gravity_levers=levers)
