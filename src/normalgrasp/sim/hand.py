@@ -35,7 +35,8 @@ def hand_xml(gripper: GripperGeometry, params: SimParams) -> dict:
     """MJCF fragments ``{'worldbody', 'equality', 'tendon', 'actuator'}`` of the hand."""
     boxes = gripper.boxes(0.0)  # at zero opening the finger bodies' frames coincide with the hand's
     p = params
-    contact = f'friction="{p.pad_friction} {p.torsional_friction} {p.rolling_friction}" condim="{p.condim}" priority="1"'
+    contact = (f'friction="{p.pad_friction} {p.torsional_friction} {p.rolling_friction}" condim="{p.condim}" priority="1" '
+               f'solref="{_v(p.hand_solref)}" solimp="{_v(p.hand_solimp)}"')
     palm_c, palm_s = boxes["palm"]
     fingers = []
     for side, sign in (("left", -1.0), ("right", 1.0)):

@@ -36,6 +36,9 @@ class SimParams:
     default_density : density used when an object has no listed mass, kg/m^3.
     weld_solref : time constant and damping ratio of the hand-to-mocap weld.
     limit_solref : the same for the finger joints' limits (fully open, fully closed).
+    hand_solref, hand_solimp : MuJoCo solref (time constant s, damping ratio) and solimp (dmin,
+        dmax, width m) of every hand contact (the hand's geoms have the higher priority, so these
+        govern hand-object and hand-table contacts).
     settle_time : time the dropped object settles before sensing, s.
     approach_distance : the hand starts this far back along the approach axis, m.
     approach_speed : m/s.
@@ -71,6 +74,8 @@ class SimParams:
     default_density: float = 500.0
     weld_solref: tuple = (0.004, 1.0)
     limit_solref: tuple = (0.005, 1.0)
+    hand_solref: tuple = (0.004, 1.0)
+    hand_solimp: tuple = (0.95, 0.99, 0.001)
     settle_time: float = 1.0
     approach_distance: float = 0.10
     approach_speed: float = 0.2
@@ -84,7 +89,7 @@ class SimParams:
     success_height: float = 0.045
 
     def __post_init__(self):
-        for name in ("weld_solref", "limit_solref"):
+        for name in ("weld_solref", "limit_solref", "hand_solref", "hand_solimp"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
@@ -93,9 +98,11 @@ class SimParams:
                     raise ConfigError(f"sim.{f.name} must be a finite number >= 0, got {v!r}")
         if not 0 < self.timestep <= 0.01:
             raise ConfigError(f"sim.timestep must be in (0, 0.01] s, got {self.timestep}")
-        for name in ("weld_solref", "limit_solref"):
+        for name in ("weld_solref", "limit_solref", "hand_solref"):
             if getattr(self, name)[0] < 2 * self.timestep:
                 raise ConfigError(f"sim.{name} time constant must be >= 2 timestep, got {getattr(self, name)[0]}")
+        if len(self.hand_solref) != 2 or len(self.hand_solimp) != 3 or not 0 < self.hand_solimp[0] <= self.hand_solimp[1] < 1:
+            raise ConfigError("sim.hand_solref must be 2 numbers and sim.hand_solimp 3 with 0 < dmin <= dmax < 1")
         if self.contact_rule not in CONTACT_RULES:
             raise ConfigError(f"sim.contact_rule must be one of {', '.join(CONTACT_RULES)}, got {self.contact_rule!r}")
         if self.condim not in (1, 3, 4, 6):
