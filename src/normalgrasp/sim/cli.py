@@ -3,6 +3,7 @@
     normalgrasp sim --objects DIR --trials 10 --mode partial|complete|multiview --seed N -o results/
                     [--planner random] [--attempts k] [--workers 2] [--only NAME,...]
                     [--gripper thesis|short|...] [--config thesis|FILE.toml] [--contact-rule strict|tolerant]
+                    [--surface collision|render] [--contacts mass-scaled|mujoco]
     normalgrasp sim --mode clutter --scenes 10 --seed N -o results_clutter/
 """
 
@@ -13,8 +14,10 @@ from pathlib import Path
 
 from ..errors import InputError, require
 from .params import CONTACT_RULES, SimParams
+from .sensor import SURFACES, SensorParams
 
 DEFAULT_OBJECTS = Path("..") / "shared" / "data" / "ycb"
+HAND_CONTACTS = {"mass-scaled": {}, "mujoco": {"compliance_mass": 0.0}}
 
 
 def add_arguments(parser) -> None:
@@ -39,6 +42,14 @@ def add_arguments(parser) -> None:
                         help="strict: any hand contact with the object or the table before the fingers close fails "
                              f"the trial as a collision on approach (default); tolerant: only a penetration deeper than "
                              f"{1000 * SimParams.collision_tolerance:g} mm does")
+    parser.add_argument("--surface", choices=SURFACES, default=SensorParams.surface,
+                        help="what the virtual camera sees: collision, the convex parts the physics collides with "
+                             "(default); render, the scanned mesh, which the parts enclose 1-5 mm out")
+    parser.add_argument("--contacts", choices=tuple(HAND_CONTACTS), default="mass-scaled",
+                        help="mass-scaled: contacts with objects lighter than "
+                             f"{SimParams.compliance_mass:g} kg are stiffened so that the pads sink as far into "
+                             "every object (default); mujoco: MuJoCo's default softness, under which 70 N pads "
+                             "sink 10 mm and more into a 16 g marker")
 
 
 def run(args) -> int:
@@ -69,7 +80,8 @@ def run(args) -> int:
     if args.mode == "clutter":
         return _clutter(args, objects, only, config, progress)
     results = run_benchmark(objects, args.trials, args.mode, args.seed, args.output, args.planner, args.workers,
-                            args.attempts, only, params=_params(args), config=config, progress=progress)
+                            args.attempts, only, params=_params(args), sensor=SensorParams(surface=args.surface),
+                            config=config, progress=progress)
     if not quiet:
         s = results["summary"]
         print(f"{s['successes']}/{s['trials']} successful ({100 * s['rate']:.0f}%) in {results['meta']['seconds']:.0f} s "
@@ -78,7 +90,7 @@ def run(args) -> int:
 
 
 def _params(args):
-    return SimParams(contact_rule=args.contact_rule)
+    return SimParams(contact_rule=args.contact_rule, **HAND_CONTACTS[args.contacts])
 
 
 def _clutter(args, objects, only, config, progress) -> int:
@@ -88,7 +100,7 @@ def _clutter(args, objects, only, config, progress) -> int:
     if args.attempts != 1:
         raise ConfigError("--attempts is for the single-object modes; clutter mode executes the top grasp of every view")
     results = run_clutter(objects, args.scenes, args.seed, args.output, args.planner, args.workers, only,
-                          params=_params(args), config=config,
+                          params=_params(args), sensor=SensorParams(surface=args.surface), config=config,
                           progress=progress)
     if not args.quiet:
         s = results["summary"]

@@ -43,7 +43,7 @@ from .benchmark import (_plain, _run_forked, _write, cloud_png, contact_rule_sen
                         parameter_markdown, run_setup)
 from .params import SimParams
 from .planners import PLANNERS, plan, warm_up
-from .scene import TABLE_HALF, Scene, centre_world, random_placement
+from .scene import TABLE_HALF, Scene, centre_world, random_placement, seen_surface
 from .sensor import SensedCloud, SensorParams, mesh_scene, random_camera, sense
 from .trial import Outcome, execute
 
@@ -139,7 +139,8 @@ def sense_scene(scene: Scene, sensor: SensorParams, rng: np.random.Generator,
     if camera2world is None:
         centre = np.mean([centre_world(scene.objs[j], T) for j, T in zip(present, objects2world)], axis=0)
         camera2world = random_camera(centre, sensor, rng)
-    return sense([scene.objs[j].render for j in present], objects2world, TABLE_HALF, camera2world, "partial", sensor, rng)
+    meshes = [seen_surface(scene.objs[j], sensor.surface) for j in present]
+    return sense(meshes, objects2world, TABLE_HALF, camera2world, "partial", sensor, rng)
 
 
 def nearest_object(scene: Scene, point_world: np.ndarray) -> int:

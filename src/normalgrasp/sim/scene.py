@@ -97,6 +97,52 @@ def load_object(folder, params: SimParams = SimParams(), masses: "dict | None" =
     return ObjectAsset(folder.name, render, parts, float(mass), source)
 
 
+def _solid_hull(verts):
+    """The convex hull (trimesh) of one part's vertices, or None for a flat or degenerate part."""
+    trimesh = require("trimesh", "sim")
+    try:
+        hull = trimesh.convex.convex_hull(verts)
+    except Exception:  # qhull refuses flat or degenerate parts
+        return None
+    return hull if abs(hull.volume) >= MIN_PART_VOLUME else None
+
+
+def collision_parts(obj: ObjectAsset) -> list:
+    """The convex parts MuJoCo collides with (those with a volume), as trimesh hulls, object frame."""
+    return [h for h in map(_solid_hull, obj.parts) if h is not None]
+
+
+def seen_surface(obj: ObjectAsset, surface: str = "collision"):
+    """The mesh the virtual camera sees, object frame: ``collision``, the union of the convex
+    parts the physics collides with (what a real camera sees is the surface the hand touches),
+    or ``render``, the scanned mesh (1-2 mm inside the parts, up to 5 mm, on the shared objects).
+    A union's ``metadata['hulls']`` holds each part's face planes ``(normals, offsets)`` so that
+    surface samples inside another part can be dropped."""
+    if surface == "render":
+        return obj.render
+    if surface != "collision":
+        raise InputError(f"sensed surface must be 'collision' or 'render', got {surface!r}")
+    cached = getattr(obj, "_collision_surface", None)
+    if cached is None:
+        trimesh = require("trimesh", "sim")
+        hulls = collision_parts(obj)
+        if not hulls:
+            raise InputError(f"object '{obj.name}': no convex part with a volume")
+        cached = trimesh.util.concatenate(hulls)
+        cached.metadata["hulls"] = [(h.face_normals, np.sum(h.face_normals * h.triangles[:, 0], axis=1)) for h in hulls]
+        obj._collision_surface = cached
+    return cached
+
+
+def outside_other_parts(surface, points: np.ndarray, tolerance: float = 1e-5) -> np.ndarray:
+    """True where a point on the union ``surface`` (see :func:`seen_surface`) lies outside every
+    part but its own: on the union's outer surface. A mesh without parts keeps every point."""
+    keep = np.ones(len(points), dtype=bool)
+    for normals, offsets in surface.metadata.get("hulls", ()):
+        keep &= np.max(points @ normals.T - offsets, axis=1) > -tolerance
+    return keep
+
+
 def box_object(extents, mass: float, name: str = "box") -> ObjectAsset:
     """A box object of ``extents (3,)`` m and ``mass`` kg, resting on its base (z from 0 to extents[2])."""
     trimesh = require("trimesh", "sim")
@@ -257,18 +303,16 @@ class Scene:
 def object_xml(obj: ObjectAsset, body: str, mesh_prefix: str, params: SimParams) -> tuple:
     """MJCF ``(mesh assets, body)`` of ``obj`` as the free body ``body``, one mesh geom
     ``{body}_part{i}`` (mesh ``{mesh_prefix}part{i}``) per convex part with a volume."""
-    trimesh = require("trimesh", "sim")
     p = params
     assets, geoms = [], []
+    solref = " ".join(f"{v:.6g}" for v in p.contact_solref(obj.mass))
     for i, verts in enumerate(obj.parts):
-        try:
-            if abs(trimesh.convex.convex_hull(verts).volume) < MIN_PART_VOLUME:
-                continue
-        except Exception:  # qhull refuses flat or degenerate parts
+        if _solid_hull(verts) is None:
             continue
         assets.append(f'<mesh name="{mesh_prefix}part{i}" vertex="{" ".join(f"{x:.7g}" for x in verts.ravel())}" inertia="convex"/>')
         geoms.append(f'<geom name="{body}_part{i}" type="mesh" mesh="{mesh_prefix}part{i}" density="1000" '
-                     f'friction="{p.object_friction} {p.torsional_friction} {p.rolling_friction}" rgba="0.2 0.6 0.9 1"/>')
+                     f'friction="{p.object_friction} {p.torsional_friction} {p.rolling_friction}" '
+                     f'solref="{solref}" rgba="0.2 0.6 0.9 1"/>')
     if not geoms:
         raise InputError(f"object '{obj.name}': no convex part with a volume")
     return "".join(assets), f'<body name="{body}"><freejoint name="{body}"/>{"".join(geoms)}</body>'
@@ -289,7 +333,7 @@ def scene_xml(objects, gripper: GripperGeometry, params: SimParams) -> str:
  cone="{p.cone}" impratio="{p.impratio}" noslip_iterations="{p.noslip_iterations}" gravity="0 0 -9.81"><flag multiccd="enable"/></option>
 <asset>{''.join(assets)}</asset>
 <worldbody>
-<geom name="table" type="box" pos="0 0 {-t[2]}" size="{t[0]} {t[1]} {t[2]}"
+<geom name="table" type="box" pos="0 0 {-t[2]}" size="{t[0]} {t[1]} {t[2]}" solref="{p.contact_timeconst:.6g} 1"
  friction="{p.table_friction} {p.torsional_friction} {p.rolling_friction}" rgba="0.8 0.7 0.6 1"/>
 {''.join(bodies)}
 {h['worldbody']}

@@ -9,8 +9,12 @@ Noise model (per pixel, along the ray): Gaussian depth noise with standard devia
 ``max_incidence`` from its normal (grazing) and where the depth jumps by more than
 ``edge_jump`` to a 4-neighbour (depth edges, where a real time-of-flight camera returns mixed pixels).
 
+What the camera sees: ``surface = "collision"`` (default) ray casts the union of the convex parts
+the physics collides with, so the cloud shows the surface the hand will touch, as a real camera
+does; ``"render"`` casts the scanned mesh, which the parts enclose 1-2 mm out (up to 5 mm).
+
 Modes: ``partial`` is one view; ``complete`` replaces the view's object points by points sampled
-on the whole render mesh surface (``complete_spacing`` apart, same noise at the camera's
+on the whole seen surface (``complete_spacing`` apart, same noise at the camera's
 distance), keeping the table points as the camera sees them.
 """
 
@@ -25,6 +29,7 @@ from ..frames import invert_transform, transform_points
 from ..scenes import look_at
 
 MODES = ("partial", "complete", "multiview")
+SURFACES = ("collision", "render")
 MULTIVIEW_AZIMUTHS_DEG = (0.0, 120.0, 240.0)  # the extra cameras turn about the object by these
 MULTIVIEW_REACH = np.array([0.3, 0.3, 0.35])  # m, the fused box around the object
 
@@ -47,12 +52,15 @@ class SensorParams:
     edge_jump: float = 0.02
     complete_spacing: float = 0.003
     complete_max_points: int = 30_000
+    surface: str = "collision"
 
     def __post_init__(self):
         if self.width < 8 or self.height < 8 or self.fx <= 0 or self.fy <= 0:
             raise ConfigError("sensor width/height must be >= 8 px and fx, fy > 0")
         if not 0 < self.distance[0] <= self.distance[1]:
             raise ConfigError(f"sensor distance must be an increasing pair of positive metres, got {self.distance}")
+        if self.surface not in SURFACES:
+            raise ConfigError(f"sensor surface must be one of {', '.join(SURFACES)}, got {self.surface!r}")
 
     @property
     def intrinsic(self) -> np.ndarray:
@@ -170,11 +178,28 @@ def sense(render_mesh, object2world: np.ndarray, table_half: tuple, camera2world
 
 
 def _complete(render_mesh, object2world, world2camera, pts, is_object, params: SensorParams, rng):
-    """Object points sampled on the whole render mesh surface plus noise; the view's table points kept."""
+    """Object points sampled on the whole seen surface plus noise; the view's table points kept.
+    On a union of parts, samples inside another part are dropped and as many drawn again."""
+    from .scene import outside_other_parts
+
     trimesh = require("trimesh", "sim")
-    area = float(render_mesh.area)
-    count = int(min(params.complete_max_points, max(500, area / params.complete_spacing ** 2)))
-    samples, _ = trimesh.sample.sample_surface(render_mesh, count, seed=int(rng.integers(2**31)))
+    seed = int(rng.integers(2**31))
+    if "hulls" not in render_mesh.metadata:  # one closed mesh: every sample is on the outside
+        count = int(min(params.complete_max_points, max(500, float(render_mesh.area) / params.complete_spacing ** 2)))
+        samples, _ = trimesh.sample.sample_surface(render_mesh, count, seed=seed)
+    else:
+        samples, count = np.zeros((0, 3)), None
+        for draw in range(8):
+            batch, _ = trimesh.sample.sample_surface(render_mesh, params.complete_max_points, seed=seed + draw)
+            batch = np.asarray(batch, dtype=float)
+            keep = outside_other_parts(render_mesh, batch)
+            if count is None:  # the outer area, from the first draw's kept share
+                area = float(render_mesh.area) * keep.mean()
+                count = int(min(params.complete_max_points, max(500, area / params.complete_spacing ** 2)))
+            samples = np.vstack([samples, batch[keep]])
+            if len(samples) >= count:
+                break
+        samples = samples[:count]
     samples_camera = transform_points(world2camera @ object2world, np.asarray(samples, dtype=float))
     sigma = params.sigma_1m * float(np.median(samples_camera[:, 2])) ** 2
     samples_camera = samples_camera + rng.normal(0.0, sigma, samples_camera.shape)

@@ -34,7 +34,7 @@ import numpy as np
 from ..config import DetectorConfig
 from .params import SimParams
 from .planners import Plan, plan
-from .scene import TABLE_HALF, ObjectAsset, Scene, centre_world, random_placement
+from .scene import TABLE_HALF, ObjectAsset, Scene, centre_world, random_placement, seen_surface
 from .sensor import SensorParams, random_camera, sense
 
 REASONS = ("no grasp", "collision on approach", "empty close", "slip", "unstable")
@@ -141,7 +141,7 @@ def place_and_sense(obj: ObjectAsset, seed, mode: str, config: DetectorConfig, p
     scene = Scene(obj, config.gripper, params)
     object2world = scene.drop(random_placement(obj, rng))
     camera2world = random_camera(centre_world(obj, object2world), sensor, rng)
-    cloud = sense(obj.render, object2world, TABLE_HALF, camera2world, mode, sensor, rng)
+    cloud = sense(seen_surface(obj, sensor.surface), object2world, TABLE_HALF, camera2world, mode, sensor, rng)
     return scene, object2world, camera2world, cloud, rng
 
 
