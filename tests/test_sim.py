@@ -20,6 +20,7 @@ SHARED = Path(__file__).parents[1].parent / "shared"
 YCB = SHARED / "data" / "ycb"
 BOX = (0.05, 0.05, 0.10)  # m; narrower than the thesis gripper's 0.10 m opening
 SIDE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # closing across x, approach horizontal along +y
+SOFT = SimParams(hand_solref=(0.02, 1.0), timestep=0.002)  # the soft hand contacts of sessions 1-5
 
 
 def scene_with_box(extents=BOX, mass=0.3, params=SimParams()):
@@ -116,7 +117,9 @@ def test_a_graze_before_closing_fails_only_under_the_strict_rule(graze, where):
     out = execute(strict, *top_grasp_with_clearance(strict, **graze))
     assert out.reason == "collision on approach", out
     assert out.detail.startswith(where) and "object" in out.detail
-    tolerant = scene_with_box(params=SimParams(contact_rule="tolerant"))
+    # the rule of sessions 1-5, with their soft contacts: a pad grazing the box's rim at 0.2 m/s
+    # meets it 1.0 mm deep for an instant with the stiff pads, at the tolerance itself
+    tolerant = scene_with_box(params=SOFT.replace(contact_rule="tolerant"))
     out = execute(tolerant, *top_grasp_with_clearance(tolerant, **graze))
     assert out.reason != "collision on approach", out
 
@@ -207,3 +210,68 @@ def test_two_ycb_objects_two_trials_end_to_end(tmp_path):
     assert results["summary"]["trials"] == 4
     assert "| 025_mug |" in (tmp_path / "report.md").read_text()
     assert results["meta"]["objects"]["004_sugar_box"]["mass_source"] == "MANIFEST mass_kg_approx"
+
+
+@pytest.mark.parametrize("params, lifts", [(SimParams(), True), (SOFT, False)])
+def test_a_thin_rod_is_held_only_by_stiff_pads(params, lifts):
+    # a 19 mm cylinder standing upright (the YCB marker's diameter), 0.3 kg: under MuJoCo's default
+    # softness 70 N pads sink through it and squeeze it out; each stiff pad gives about 1 mm
+    from normalgrasp.sim.scene import ObjectAsset
+
+    rod = trimesh.creation.cylinder(radius=0.0095, height=0.10, sections=32)
+    rod.apply_translation((0, 0, 0.05))
+    scene = Scene(ObjectAsset("rod", rod, [np.asarray(rod.vertices)], 0.3, "given"), GripperGeometry(), params)
+    rest = np.eye(4)
+    rest[2, 3] = 0.0005
+    scene.drop(rest)
+    out = execute(scene, grasp((0, 0, 0.05), *SIDE), opening=0.05)
+    assert out.success is lifts, out
+    if lifts:
+        assert 0.015 < out.opening < 0.019
+    else:
+        assert out.reason == "empty close"
+
+
+def two_part_object():
+    """A render mesh (a 4 cm cube) inside collision parts that stick 5 mm out of it: two
+    overlapping 5 x 5 x 3 cm boxes stacked to 5 cm."""
+    from normalgrasp.sim.scene import ObjectAsset
+
+    render = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    render.apply_translation((0, 0, 0.025))
+    parts = []
+    for z in (0.015, 0.035):
+        part = trimesh.creation.box(extents=(0.05, 0.05, 0.03))
+        part.apply_translation((0, 0, z))
+        parts.append(np.asarray(part.vertices))
+    return ObjectAsset("two_parts", render, parts, 0.2, "given")
+
+
+def test_the_camera_sees_the_collision_parts_or_the_render_mesh():
+    from normalgrasp.sim.scene import seen_surface
+    from normalgrasp.sim.sensor import SensorParams, sense
+
+    obj = two_part_object()
+    camera2world = np.array([[0, -1, 0, 0], [-1, 0, 0, 0], [0, 0, -1, 0.6], [0, 0, 0, 1.0]])  # 0.6 m above, looking down
+    tops = {}
+    for surface in ("collision", "render"):
+        cloud = sense(seen_surface(obj, surface), np.eye(4), (0.5, 0.5, 0.02), camera2world, "partial",
+                      SensorParams(surface=surface, sigma_1m=0.0), np.random.default_rng(0))
+        tops[surface] = cloud.points_world[cloud.object_mask]
+    assert tops["collision"][:, 2].max() == pytest.approx(0.05, abs=1e-4)  # the parts' top, 5 mm above the mesh's
+    assert tops["render"][:, 2].max() == pytest.approx(0.045, abs=1e-4)
+    reach = {k: np.abs(v[:, :2]).max() for k, v in tops.items()}
+    assert reach["collision"] - reach["render"] == pytest.approx(0.005, abs=0.002)
+
+
+def test_complete_samples_lie_on_the_outer_surface_of_the_parts():
+    from normalgrasp.sim.scene import seen_surface
+    from normalgrasp.sim.sensor import SensorParams, sense
+
+    obj = two_part_object()
+    sensor = SensorParams(sigma_1m=0.0)
+    camera2world = np.array([[0, -1, 0, 0], [-1, 0, 0, 0], [0, 0, -1, 0.6], [0, 0, 0, 1.0]])
+    cloud = sense(seen_surface(obj), np.eye(4), (0.5, 0.5, 0.02), camera2world, "complete", sensor, np.random.default_rng(0))
+    p = cloud.points_world[cloud.object_mask]
+    outer = np.maximum(np.abs(p[:, :2]).max(axis=1) - 0.025, np.maximum(-p[:, 2], p[:, 2] - 0.05))
+    assert len(p) > 500 and np.abs(outer).max() < 1e-6  # none on the faces where the two parts overlap

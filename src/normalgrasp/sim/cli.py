@@ -3,7 +3,7 @@
     normalgrasp sim --objects DIR --trials 10 --mode partial|complete|multiview --seed N -o results/
                     [--planner random] [--attempts k] [--workers 2] [--only NAME,...]
                     [--gripper thesis|short|...] [--config thesis|FILE.toml] [--contact-rule strict|tolerant]
-                    [--surface collision|render] [--contacts mass-scaled|mujoco]
+                    [--surface collision|render] [--contacts stiff|soft]
     normalgrasp sim --mode clutter --scenes 10 --seed N -o results_clutter/
 """
 
@@ -17,7 +17,7 @@ from .params import CONTACT_RULES, SimParams
 from .sensor import SURFACES, SensorParams
 
 DEFAULT_OBJECTS = Path("..") / "shared" / "data" / "ycb"
-HAND_CONTACTS = {"mass-scaled": {}, "mujoco": {"compliance_mass": 0.0}}
+HAND_CONTACTS = {"stiff": {}, "soft": {"hand_solref": (0.02, 1.0), "timestep": 0.002}}
 
 
 def add_arguments(parser) -> None:
@@ -45,11 +45,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--surface", choices=SURFACES, default=SensorParams.surface,
                         help="what the virtual camera sees: collision, the convex parts the physics collides with "
                              "(default); render, the scanned mesh, which the parts enclose 1-5 mm out")
-    parser.add_argument("--contacts", choices=tuple(HAND_CONTACTS), default="mass-scaled",
-                        help="mass-scaled: contacts with objects lighter than "
-                             f"{SimParams.compliance_mass:g} kg are stiffened so that the pads sink as far into "
-                             "every object (default); mujoco: MuJoCo's default softness, under which 70 N pads "
-                             "sink 10 mm and more into a 16 g marker")
+    parser.add_argument("--contacts", choices=tuple(HAND_CONTACTS), default="stiff",
+                        help="stiff: hand contacts with the 0.004 s time constant of MuJoCo Menagerie's Robotiq 2F-85 "
+                             "pads at a 1 ms step (default); soft: MuJoCo's default 0.02 s at 2 ms (sessions 1-5), "
+                             "under which 70 N pads sink through a 2 cm cylinder and squeeze it out")
 
 
 def run(args) -> int:

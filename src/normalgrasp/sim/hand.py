@@ -11,9 +11,8 @@ origin between the pads):
   ``finger_force``, so each pad presses with up to that force; an equality keeps the fingers
   symmetric, as in a Franka or Robotiq gripper.
 
-Every hand geom (pads, finger bodies, palm: one material) has ``solmix`` 0, so its contacts take
-the object's (or the table's) solref and solimp: the object's scale with its mass
-(:meth:`SimParams.contact_solref`). Friction and condim are the larger of the two geoms'.
+Every hand geom (pads, finger bodies, palm: one material) has contact priority 1, so its
+contacts use the pad friction and condim instead of MuJoCo's max-of-both rule.
 """
 
 from __future__ import annotations
@@ -36,9 +35,8 @@ def hand_xml(gripper: GripperGeometry, params: SimParams) -> dict:
     """MJCF fragments ``{'worldbody', 'equality', 'tendon', 'actuator'}`` of the hand."""
     boxes = gripper.boxes(0.0)  # at zero opening the finger bodies' frames coincide with the hand's
     p = params
-    # solmix 0: a hand contact takes the other geom's solref and solimp, which scale with the
-    # object's mass (SimParams.contact_solref); condim and friction are the larger of both
-    contact = f'friction="{p.pad_friction} {p.torsional_friction} {p.rolling_friction}" condim="{p.condim}" solmix="0"'
+    contact = (f'friction="{p.pad_friction} {p.torsional_friction} {p.rolling_friction}" condim="{p.condim}" priority="1" '
+               f'solref="{_v(p.hand_solref)}" solimp="{_v(p.hand_solimp)}"')
     palm_c, palm_s = boxes["palm"]
     fingers = []
     for side, sign in (("left", -1.0), ("right", 1.0)):

@@ -19,12 +19,13 @@ CONTACT_RULES = ("strict", "tolerant")
 class SimParams:
     """Physics, hand and protocol parameters.
 
-    timestep : MuJoCo time step, s.
+    timestep : MuJoCo time step, s. 1 ms puts the hand contacts' 4 ms time constant at four
+        steps; at 2 ms (two steps, MuJoCo's floor) a held 0.3 kg box creeps 5 mm down the pads.
     integrator, solver, iterations, cone, impratio : MuJoCo solver settings.
     noslip_iterations : MuJoCo's no-slip post-pass, which removes the slow creep that soft
         friction constraints otherwise allow under a steady load (0 disables it).
-    pad_friction : sliding friction of the hand's geoms (pads, finger bodies, palm); a hand
-        contact takes the larger of this and the other geom's (MuJoCo's rule; equal by default).
+    pad_friction : sliding friction of the hand's geoms (pads, finger bodies, palm); they have a
+        higher contact priority, so this value (not MuJoCo's max rule) governs hand contacts.
     object_friction, table_friction : sliding friction of the object and the table (object-table
         contacts use the larger of the two).
     torsional_friction, rolling_friction : the other two coefficients of ``condim`` 4/6 contacts.
@@ -36,14 +37,13 @@ class SimParams:
     default_density : density used when an object has no listed mass, kg/m^3.
     weld_solref : time constant and damping ratio of the hand-to-mocap weld.
     limit_solref : the same for the finger joints' limits (fully open, fully closed).
-    compliance_mass : contacts with an object lighter than this (kg) get a time constant
-        ``contact_timeconst * sqrt(mass / compliance_mass)`` (at least 2 timesteps): MuJoCo's
-        contact softness is mass-normalised (a body sinks in by about ``force * timeconst^2 /
-        mass``), so at the finger force the pads would sink 10 mm and more into a 16 g marker
-        and squeeze it out; scaled, every object lighter than this sinks as far as one of this
-        mass (about 2 mm at 70 N), as into a real pad, whose give does not depend on what it
-        holds. 0 keeps MuJoCo's default for every object (sessions 1-5).
-    contact_timeconst : MuJoCo's contact time constant for every other contact, s (its default).
+    hand_solref, hand_solimp : MuJoCo solref (time constant s, damping ratio) and solimp (dmin,
+        dmax, width m) of every hand contact (the hand's geoms have the higher priority, so these
+        govern hand-object and hand-table contacts). The time constant is that of MuJoCo
+        Menagerie's Robotiq 2F-85 pads (0.004 s) with MuJoCo's default impedance (Menagerie's
+        dmax 0.99 let a held 2 kg box creep 6 mm down the pads in 5 s here): each pad gives about
+        1 mm into a 19 mm cylinder at 70 N. MuJoCo's default time constant (0.02 s, sessions 1-5)
+        lets the pads sink through such a cylinder and squeeze it out.
     settle_time : time the dropped object settles before sensing, s.
     approach_distance : the hand starts this far back along the approach axis, m.
     approach_speed : m/s.
@@ -58,7 +58,7 @@ class SimParams:
     success_height : the object must end at least this much above its start, m.
     """
 
-    timestep: float = 0.002
+    timestep: float = 0.001
     integrator: str = "implicitfast"
     solver: str = "Newton"
     iterations: int = 50
@@ -79,8 +79,8 @@ class SimParams:
     default_density: float = 500.0
     weld_solref: tuple = (0.004, 1.0)
     limit_solref: tuple = (0.005, 1.0)
-    compliance_mass: float = 0.15
-    contact_timeconst: float = 0.02
+    hand_solref: tuple = (0.004, 1.0)
+    hand_solimp: tuple = (0.9, 0.95, 0.001)
     settle_time: float = 1.0
     approach_distance: float = 0.10
     approach_speed: float = 0.2
@@ -94,7 +94,7 @@ class SimParams:
     success_height: float = 0.045
 
     def __post_init__(self):
-        for name in ("weld_solref", "limit_solref"):
+        for name in ("weld_solref", "limit_solref", "hand_solref", "hand_solimp"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
@@ -103,25 +103,17 @@ class SimParams:
                     raise ConfigError(f"sim.{f.name} must be a finite number >= 0, got {v!r}")
         if not 0 < self.timestep <= 0.01:
             raise ConfigError(f"sim.timestep must be in (0, 0.01] s, got {self.timestep}")
-        for name in ("weld_solref", "limit_solref"):
+        for name in ("weld_solref", "limit_solref", "hand_solref"):
             if getattr(self, name)[0] < 2 * self.timestep:
                 raise ConfigError(f"sim.{name} time constant must be >= 2 timestep, got {getattr(self, name)[0]}")
-        if self.contact_timeconst < 2 * self.timestep:
-            raise ConfigError(f"sim.contact_timeconst must be >= 2 timestep, got {self.contact_timeconst}")
+        if len(self.hand_solref) != 2 or len(self.hand_solimp) != 3 or not 0 < self.hand_solimp[0] <= self.hand_solimp[1] < 1:
+            raise ConfigError("sim.hand_solref must be 2 numbers and sim.hand_solimp 3 with 0 < dmin <= dmax < 1")
         if self.contact_rule not in CONTACT_RULES:
             raise ConfigError(f"sim.contact_rule must be one of {', '.join(CONTACT_RULES)}, got {self.contact_rule!r}")
         if self.condim not in (1, 3, 4, 6):
             raise ConfigError(f"sim.condim must be 1, 3, 4 or 6, got {self.condim}")
         if self.success_height > self.lift_height:
             raise ConfigError("sim.success_height must not exceed sim.lift_height")
-
-    def contact_solref(self, mass: float) -> tuple:
-        """MuJoCo ``solref`` (time constant s, damping ratio) of contacts with an object of
-        ``mass`` kg (see ``compliance_mass``)."""
-        tc = self.contact_timeconst
-        if 0 < mass < self.compliance_mass:
-            tc = max(2 * self.timestep, tc * math.sqrt(mass / self.compliance_mass))
-        return (tc, 1.0)
 
     def replace(self, **changes) -> "SimParams":
         return dataclasses.replace(self, **changes)

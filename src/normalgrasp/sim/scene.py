@@ -305,14 +305,12 @@ def object_xml(obj: ObjectAsset, body: str, mesh_prefix: str, params: SimParams)
     ``{body}_part{i}`` (mesh ``{mesh_prefix}part{i}``) per convex part with a volume."""
     p = params
     assets, geoms = [], []
-    solref = " ".join(f"{v:.6g}" for v in p.contact_solref(obj.mass))
     for i, verts in enumerate(obj.parts):
         if _solid_hull(verts) is None:
             continue
         assets.append(f'<mesh name="{mesh_prefix}part{i}" vertex="{" ".join(f"{x:.7g}" for x in verts.ravel())}" inertia="convex"/>')
         geoms.append(f'<geom name="{body}_part{i}" type="mesh" mesh="{mesh_prefix}part{i}" density="1000" '
-                     f'friction="{p.object_friction} {p.torsional_friction} {p.rolling_friction}" '
-                     f'solref="{solref}" rgba="0.2 0.6 0.9 1"/>')
+                     f'friction="{p.object_friction} {p.torsional_friction} {p.rolling_friction}" rgba="0.2 0.6 0.9 1"/>')
     if not geoms:
         raise InputError(f"object '{obj.name}': no convex part with a volume")
     return "".join(assets), f'<body name="{body}"><freejoint name="{body}"/>{"".join(geoms)}</body>'
@@ -333,7 +331,7 @@ def scene_xml(objects, gripper: GripperGeometry, params: SimParams) -> str:
  cone="{p.cone}" impratio="{p.impratio}" noslip_iterations="{p.noslip_iterations}" gravity="0 0 -9.81"><flag multiccd="enable"/></option>
 <asset>{''.join(assets)}</asset>
 <worldbody>
-<geom name="table" type="box" pos="0 0 {-t[2]}" size="{t[0]} {t[1]} {t[2]}" solref="{p.contact_timeconst:.6g} 1"
+<geom name="table" type="box" pos="0 0 {-t[2]}" size="{t[0]} {t[1]} {t[2]}"
  friction="{p.table_friction} {p.torsional_friction} {p.rolling_friction}" rgba="0.8 0.7 0.6 1"/>
 {''.join(bodies)}
 {h['worldbody']}
