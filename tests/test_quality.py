@@ -148,7 +148,7 @@ def test_the_top_k_are_spread_over_the_object_and_say_how_far_apart():
 
 def test_thesis_preset_turns_every_addition_off():
     thesis = load_config("thesis")
-    assert thesis.completion.method == "none" and thesis.collision.max_occluded == 1.0
+    assert thesis.completion.method == "none" and thesis.collision.max_occluded == thesis.collision.palm_max_occluded == 1.0
     assert thesis.collision.palm_margin == thesis.collision.finger_margin == thesis.collision.pad_back_margin == 0
     assert thesis.robustness.perturbations == 0 and not thesis.sampling.search_depth
     assert not thesis.contacts.discount_guessed and thesis.ranking.spread_radius == 0
@@ -194,3 +194,24 @@ def test_ranking_by_confidence_orders_by_the_calibrated_success_rate():
     assert np.all(np.diff(default.robust_scores) <= 1e-12)
     with pytest.raises(ConfigError):
         DetectorConfig().replace(ranking={"key": "luck"})
+
+
+def test_a_palm_sweeping_through_the_shadow_behind_a_box_is_rejected():
+    from normalgrasp.collision import palm_occluded
+    from normalgrasp.completion import CompletionParams, FreeSpace
+    from normalgrasp.io import make_cloud
+
+    points, camera2world = _box_view()  # the camera sees the -x face and the top of a 5 x 7 x 10 cm box
+    cloud = make_cloud(points, camera2world=camera2world)
+    seen = FreeSpace(cloud.camera_position_world, cloud.points_world, CompletionParams())
+    g, p = GripperGeometry(), CollisionParams()
+    top_down = grasps2world_from_axes(np.array([[0.0, 0.0, 0.08]]), np.array([[0.0, 1.0, 0.0]]), np.array([[0.0, 0.0, -1.0]]))
+    from_behind = grasps2world_from_axes(np.array([[0.0, 0.0, 0.05]]), np.array([[0.0, 1.0, 0.0]]), np.array([[-1.0, 0.0, 0.0]]))
+    assert palm_occluded(top_down, g, seen, p)[0] == 0.0  # above the top face: space the camera saw to be empty
+    assert palm_occluded(from_behind, g, seen, p)[0] > 0.05  # its middle behind the box, below the line of sight over it
+    # every grasp detect returns keeps its palm out of hidden space; without the check some do not
+    config = DetectorConfig().replace(ranking={"top_k": 30})
+    result = detect(points, camera2world=camera2world, config=config)
+    assert len(result) and np.all(palm_occluded(result.grasps2world, g, seen, p) == 0.0)
+    unchecked = detect(points, camera2world=camera2world, config=config.replace(collision={"palm_max_occluded": 1.0}))
+    assert np.any(palm_occluded(unchecked.grasps2world, g, seen, p) > 0.0)

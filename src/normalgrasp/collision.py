@@ -47,7 +47,11 @@ class CollisionParams:
     max_occluded : on a single view, a pad whose contacts are all observed points must not sit
     where the camera's view was blocked by a surface in front of it (it would be inside the
     unseen object): above this fraction of the pad's volume hidden that way, the grasp is
-    rejected (1 disables the check)."""
+    rejected (1 disables the check).
+    palm_max_occluded : on a single view, the palm (grown by ``palm_margin``) and the path it
+    sweeps along the approach must not pass through space hidden behind a seen surface: the
+    unseen back of the object may be there. Above this fraction of the swept palm's samples
+    hidden that way, the grasp is rejected (1 disables the check)."""
 
     max_points: int = 3
     approach_distance: float = 0.10
@@ -57,6 +61,7 @@ class CollisionParams:
     approach_axis: "tuple | None" = None
     approach_cone: float = 3.1416
     max_occluded: float = 0.25
+    palm_max_occluded: float = 0.0
     palm_margin: float = 0.005
     finger_margin: float = 0.003
     pad_back_margin: float = 0.003
@@ -74,6 +79,8 @@ class CollisionParams:
             axis = np.asarray(self.approach_axis, dtype=float)
             if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) == 0:
                 raise ConfigError(f"collision.approach_axis must be three numbers, not all zero, got {self.approach_axis!r}")
+        if not (0 <= self.max_occluded <= 1 and 0 <= self.palm_max_occluded <= 1):
+            raise ConfigError("collision.max_occluded and collision.palm_max_occluded must be fractions in [0, 1]")
         if not 0 < self.approach_cone <= np.pi + 1e-3:
             raise ConfigError(f"collision.approach_cone must be in (0, pi] rad, got {self.approach_cone}")
 
@@ -104,6 +111,28 @@ def occluded_fraction(grasps2world: np.ndarray, widths: np.ndarray, gripper, fre
     local = pad_samples(gripper, widths)
     world = boxes_world(grasps2world, local)
     return free_space.occluded(world.reshape(-1, 3), margin).reshape(len(widths), -1).mean(axis=1)
+
+
+def palm_samples(gripper, params: CollisionParams) -> np.ndarray:
+    """``(m, 3)`` points through the palm grown by ``palm_margin`` and extended back along the
+    approach by ``approach_distance`` (the volume it sweeps), gripper frame: 5 x 3 across, and
+    from its front face back every 1 cm over the last 3 cm, then every 2.5 cm."""
+    palm = np.asarray(gripper.palm_size) + 2 * params.palm_margin
+    front = gripper.palm_front_z + params.palm_margin
+    depths = np.unique(np.r_[np.arange(0.0, 0.03, 0.01), np.arange(0.03, palm[2] + params.approach_distance, 0.025)])
+    gx, gy, gz = np.meshgrid(np.linspace(-0.5, 0.5, 5) * palm[0], np.linspace(-0.5, 0.5, 3) * palm[1], front - depths,
+                             indexing="ij")
+    return np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
+
+
+def palm_occluded(grasps2world: np.ndarray, gripper, free_space, params: CollisionParams) -> np.ndarray:
+    """``(n,)`` fraction of :func:`palm_samples` that lie hidden behind a seen surface (by more
+    than ``palm_margin``): space the camera could not see into."""
+    if len(grasps2world) == 0:
+        return np.zeros(0)
+    local = palm_samples(gripper, params)
+    world = boxes_world(grasps2world, np.repeat(local[None], len(grasps2world), axis=0))
+    return free_space.occluded(world.reshape(-1, 3), params.palm_margin).reshape(len(grasps2world), -1).mean(axis=1)
 
 
 def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams, margins: bool = True):

@@ -15,6 +15,7 @@ from .collision import (
     count_points_in_hand,
     hand_boxes,
     occluded_fraction,
+    palm_occluded,
     within_cone,
 )
 from .completion import FreeSpace, complete
@@ -39,7 +40,7 @@ REJECTED_KEPT = 500
 POOL_BUDGET = 4096  # candidates checked for the robustness pool once top_k are found: bounds the collision time
 REJECTED_IN_JSON = 100  # the best rejected candidates written to grasps.json, for viewers
 VERDICTS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
-            "hand hits points")
+            "hand hits points", "palm in occluded space")
 
 
 @dataclass
@@ -368,6 +369,7 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
 
     p = config.collision
     check_view = free_space is not None and p.max_occluded < 1
+    check_palm = free_space is not None and p.palm_max_occluded < 1
     verdict = np.full(len(cands), -1, dtype=np.int8)  # index into VERDICTS once evaluated
     points_in_cells = grid.in_cell_order(points_world)[0]
 
@@ -382,6 +384,9 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
             seen = np.flatnonzero((why == 0) & ~cands.completed[idx])
             hidden = occluded_fraction(poses[seen], cands.widths[idx[seen]], g, free_space, p.contact_tolerance)
             why[seen[hidden > p.max_occluded]] = 3
+        if check_palm:
+            ok = np.flatnonzero(why == 0)
+            why[ok[palm_occluded(poses[ok], g, free_space, p) > p.palm_max_occluded]] = 6
         if reachable is not None and (why == 0).any():
             ok = np.flatnonzero(why == 0)
             mask = np.asarray(reachable(poses[ok]), dtype=bool)

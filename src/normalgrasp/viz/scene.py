@@ -23,7 +23,8 @@ CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz
 BOX_FACES = ((0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3))  # corner indices, outward
 BOX_EDGES = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7))
 REASON_COLORS = {"below table plane": (0.85, 0.2, 0.2), "hand hits points": (0.55, 0.55, 0.55),
-                 "far pad in occluded space": (0.6, 0.3, 0.8), "outside approach cone": (0.2, 0.5, 0.9)}
+                 "far pad in occluded space": (0.6, 0.3, 0.8), "palm in occluded space": (0.8, 0.4, 0.7),
+                 "outside approach cone": (0.2, 0.5, 0.9)}
 OTHER_REASON_COLOR = (0.55, 0.55, 0.55)
 HAND_SEGMENTS = ("finger_left", "finger_right", "palm_bar", "wrist")
 WRIST_FRACTION = 0.5  # the wrist stem of a hand outline is this fraction of the palm's depth (z) long
