@@ -1,0 +1,45 @@
+"""How far the collision parts stand out of the render mesh, per shared YCB object.
+
+    python benchmarks/hull_gap.py [--objects ../shared/data/ycb]
+
+Samples the outer surface of the union of each object's V-HACD parts (the parts MuJoCo
+collides with) and prints the share of it outside the scanned render mesh and how far out it
+lies (median, 90th percentile, maximum, mm). A camera that saw the render mesh would plan
+against a surface 1-2 mm inside the one the hand meets: why `normalgrasp sim` senses the parts
+(`--surface collision`, the default).
+"""
+
+import argparse
+import sys
+
+import numpy as np
+
+from normalgrasp.sim.scene import list_objects, load_object, outside_other_parts, seen_surface
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--objects", default="../shared/data/ycb")
+    args = parser.parse_args(argv)
+    import open3d as o3d
+    import trimesh
+
+    print("| object | parts | outer surface outside the render mesh | median mm | p90 mm | max mm |")
+    print("|---|---|---|---|---|---|")
+    for folder in list_objects(args.objects):
+        obj = load_object(folder)
+        union = seen_surface(obj, "collision")
+        samples, _ = trimesh.sample.sample_surface(union, 20_000, seed=0)
+        samples = np.asarray(samples)[outside_other_parts(union, np.asarray(samples))]
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(np.asarray(obj.render.vertices, np.float32)),
+                            o3d.core.Tensor(np.asarray(obj.render.faces, np.uint32)))
+        signed = scene.compute_signed_distance(o3d.core.Tensor(samples.astype(np.float32))).numpy()
+        out = 1000 * signed[signed > 0]
+        print(f"| {obj.name} | {len(union.metadata['hulls'])} | {len(out) / len(signed):.0%} | "
+              f"{np.median(out):.1f} | {np.percentile(out, 90):.1f} | {out.max():.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
