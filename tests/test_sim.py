@@ -275,3 +275,32 @@ def test_complete_samples_lie_on_the_outer_surface_of_the_parts():
     p = cloud.points_world[cloud.object_mask]
     outer = np.maximum(np.abs(p[:, :2]).max(axis=1) - 0.025, np.maximum(-p[:, 2], p[:, 2] - 0.05))
     assert len(p) > 500 and np.abs(outer).max() < 1e-6  # none on the faces where the two parts overlap
+
+
+def test_execution_error_is_drawn_per_trial_and_moves_the_executed_pose():
+    from normalgrasp.sim.trial import execution_errors, with_error
+
+    exact = execution_errors(np.random.SeedSequence([0, 1, 2]), SimParams(), 3)
+    assert all(np.all(t == 0) and np.all(r == 0) for t, r in exact)
+    noisy = SimParams(pose_noise=0.003, angle_noise=np.radians(2))
+    a = execution_errors(np.random.SeedSequence([0, 1, 2]), noisy, 3)
+    b = execution_errors(np.random.SeedSequence([0, 1, 2]), noisy, 3)
+    c = execution_errors(np.random.SeedSequence([0, 1, 3]), noisy, 3)
+    assert all(np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1]) for x, y in zip(a, b))  # deterministic
+    assert not np.array_equal(a[0][0], c[0][0])  # another trial, another error
+    pose = grasp((0.1, 0.0, 0.05), (1, 0, 0), (0, 0, -1))
+    moved = with_error(pose, np.array([0.002, 0.0, 0.0]), np.array([0.0, 0.0, np.pi / 2]))
+    assert np.allclose(moved[:3, 3], (0.102, 0.0, 0.05))  # moved, and turned about its own centre
+    assert np.allclose(moved[:3, 0], (0, 1, 0)) and np.allclose(moved[:3, 2], (0, 0, -1))
+
+
+def test_a_grasp_with_little_room_fails_under_execution_error_and_holds_without():
+    # the top grasp with 2 mm between each pad and the box: an arm 5 mm off puts a pad on the box
+    clean = scene_with_box()
+    pose, opening = top_grasp_with_clearance(clean)
+    assert execute(clean, pose, opening).success
+    from normalgrasp.sim.trial import with_error
+
+    off = scene_with_box()
+    out = execute(off, with_error(pose, np.array([0.005, 0.0, 0.0]), np.zeros(3)), opening)
+    assert out.reason == "collision on approach", out

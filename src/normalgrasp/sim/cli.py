@@ -3,12 +3,13 @@
     normalgrasp sim --objects DIR --trials 10 --mode partial|complete|multiview --seed N -o results/
                     [--planner random] [--attempts k] [--workers 2] [--only NAME,...]
                     [--gripper thesis|short|...] [--config thesis|FILE.toml] [--contact-rule strict|tolerant]
-                    [--surface collision|render] [--contacts stiff|soft]
+                    [--surface collision|render] [--contacts stiff|soft] [--pose-noise MM DEG]
     normalgrasp sim --mode clutter --scenes 10 --seed N -o results_clutter/
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -42,6 +43,10 @@ def add_arguments(parser) -> None:
                         help="strict: any hand contact with the object or the table before the fingers close fails "
                              f"the trial as a collision on approach (default); tolerant: only a penetration deeper than "
                              f"{1000 * SimParams.collision_tolerance:g} mm does")
+    parser.add_argument("--pose-noise", type=float, nargs=2, metavar=("MM", "DEG"), default=(0.0, 0.0),
+                        help="execution error: every executed grasp is moved by a Gaussian error of MM (standard "
+                             "deviation per axis, mm) and turned by one of DEG (per axis, degrees), as by a real "
+                             "arm's calibration error (default 0 0: exact)")
     parser.add_argument("--surface", choices=SURFACES, default=SensorParams.surface,
                         help="what the virtual camera sees: collision, the convex parts the physics collides with "
                              "(default); render, the scanned mesh, which the parts enclose 1-5 mm out")
@@ -89,7 +94,11 @@ def run(args) -> int:
 
 
 def _params(args):
-    return SimParams(contact_rule=args.contact_rule, **HAND_CONTACTS[args.contacts])
+    mm, deg = args.pose_noise
+    if not (0 <= mm <= 50 and 0 <= deg <= 30):
+        raise InputError(f"--pose-noise must be 0-50 mm and 0-30 degrees, got {mm:g} {deg:g}")
+    return SimParams(contact_rule=args.contact_rule, pose_noise=mm / 1000, angle_noise=math.radians(deg),
+                     **HAND_CONTACTS[args.contacts])
 
 
 def _clutter(args, objects, only, config, progress) -> int:
@@ -98,6 +107,8 @@ def _clutter(args, objects, only, config, progress) -> int:
 
     if args.attempts != 1:
         raise ConfigError("--attempts is for the single-object modes; clutter mode executes the top grasp of every view")
+    if any(args.pose_noise):
+        raise ConfigError("--pose-noise is for the single-object modes, not clutter")
     results = run_clutter(objects, args.scenes, args.seed, args.output, args.planner, args.workers, only,
                           params=_params(args), sensor=SensorParams(surface=args.surface), config=config,
                           progress=progress)

@@ -56,6 +56,11 @@ class SimParams:
     lift_height, lift_speed : lift after closing, m and m/s.
     hold_time : hold after the lift, s.
     success_height : the object must end at least this much above its start, m.
+    pose_noise, angle_noise : execution error: every executed grasp pose is moved by a Gaussian
+        error of this standard deviation along each world axis (m) and turned about its centre
+        by one of this standard deviation about each axis (rad), as by a real arm's hand-eye
+        calibration error. 0 executes every pose exactly (sessions 1-5). Drawn per trial from
+        its own stream of the trial's seed, so every planner meets the same errors.
     """
 
     timestep: float = 0.001
@@ -92,6 +97,8 @@ class SimParams:
     lift_speed: float = 0.05
     hold_time: float = 5.0
     success_height: float = 0.045
+    pose_noise: float = 0.0
+    angle_noise: float = 0.0
 
     def __post_init__(self):
         for name in ("weld_solref", "limit_solref", "hand_solref", "hand_solimp"):

@@ -37,6 +37,7 @@ from .planners import Plan, plan
 from .scene import TABLE_HALF, ObjectAsset, Scene, centre_world, random_placement, seen_surface
 from .sensor import SensorParams, random_camera, sense
 
+ERROR_STREAM = 0x657272  # spawn key of the execution-error stream ("err")
 REASONS = ("no grasp", "collision on approach", "empty close", "slip", "unstable")
 SETTLE_AT_POSE = 0.1  # s the hand rests at the grasp pose before closing
 
@@ -168,11 +169,16 @@ def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "nor
         "attempts": [],
     }
     confidences = plan_confidences(planner, grasps, config.gripper.max_opening)
+    errors = execution_errors(seed, params, attempts)
     for r in range(min(attempts, len(grasps))):
-        outcome = execute(scene, grasps.grasps2world[r], float(grasps.openings[r]))
+        executed2world = with_error(grasps.grasps2world[r], *errors[r])
+        outcome = execute(scene, executed2world, float(grasps.openings[r]))
         score = float(grasps.scores[r])
+        noise = ({"pose_error_mm": round(1000 * float(np.linalg.norm(errors[r][0])), 2),
+                  "angle_error_deg": round(float(np.degrees(np.linalg.norm(errors[r][1]))), 2)}
+                 if params.pose_noise or params.angle_noise else {})
         record["attempts"].append({"rank": r + 1, "score": None if np.isnan(score) else round(score, 4),
-                                   "band": grasps.bands[r], **outcome.to_dict(),
+                                   "band": grasps.bands[r], **outcome.to_dict(), **noise,
                                    **calibration_fields(grasps, r, config.gripper.max_opening, confidences)})
         record.update(success=outcome.success, reason=outcome.reason, score=record["attempts"][-1]["score"],
                       band=grasps.bands[r])
@@ -180,6 +186,28 @@ def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "nor
             break
     record["seconds"] = round(time.perf_counter() - t0, 3)
     return record
+
+
+def execution_errors(seed, params: SimParams, attempts: int) -> list:
+    """``attempts`` pairs ``(translation (3,) m, rotation vector (3,) rad)``: the arm's error on
+    each executed grasp (zeros without ``pose_noise`` / ``angle_noise``), from a stream of the
+    trial's seed that nothing else draws from."""
+    base = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    rng = np.random.default_rng(np.random.SeedSequence(base.entropy, spawn_key=tuple(base.spawn_key) + (ERROR_STREAM,)))
+    return [(rng.normal(0.0, params.pose_noise, 3), rng.normal(0.0, params.angle_noise, 3)) for _ in range(attempts)]
+
+
+def with_error(gripper2world: np.ndarray, translation: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
+    """``gripper2world`` moved by ``translation`` (world frame, m) and turned by ``rotvec`` (world
+    frame, rad) about its own origin."""
+    angle = float(np.linalg.norm(rotvec))
+    out = gripper2world.copy()
+    if angle > 0:
+        k = np.asarray(rotvec) / angle
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        out[:3, :3] = (np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K) @ gripper2world[:3, :3]
+    out[:3, 3] = gripper2world[:3, 3] + translation
+    return out
 
 
 def plan_confidences(planner: str, grasps: Plan, max_opening: float) -> "np.ndarray | None":
