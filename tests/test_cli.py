@@ -121,3 +121,39 @@ def test_missing_input_and_unknown_format(tmp_path):
     odd = tmp_path / "x.abc"
     odd.write_text("1 2 3\n")
     check_fails(run("detect", odd, "-o", out), out, "unknown format")
+
+
+class _RunsCode:
+    """Pickles to a call of ``os.system``: what a crafted .npy file carries."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_a_pickled_npy_that_would_run_code_is_refused_and_runs_nothing(tmp_path):
+    marker = tmp_path / "ran"
+    payload = np.empty((), dtype=object)
+    payload[()] = {"depth": _RunsCode(marker), "intrinsics_matrix": np.eye(3)}
+    path = tmp_path / "frame.npy"
+    np.save(path, payload, allow_pickle=True)
+    out = tmp_path / "g.json"
+    check_fails(run("detect", path, "-o", out), out, "refused", "system")
+    assert not marker.exists()
+
+
+def test_a_pickled_dict_of_arrays_still_loads(tmp_path):
+    # the layout of 6-DOF GraspNet's demo frames: a dict with a depth image and its intrinsics
+    from normalgrasp.io import load_cloud
+
+    depth = np.full((48, 64), 0.8, dtype=np.float32)
+    payload = np.empty((), dtype=object)
+    payload[()] = {"depth": depth, "intrinsics_matrix": np.array([[50.0, 0, 32], [0, 50.0, 24], [0, 0, 1]])}
+    path = tmp_path / "frame.npy"
+    np.save(path, payload, allow_pickle=True)
+    cloud = load_cloud(path)
+    assert cloud.points_world.shape == (48 * 64, 3) and np.allclose(cloud.points_world[:, 2], 0.8)

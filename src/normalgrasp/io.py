@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -226,12 +227,16 @@ def _read_png_depth(path: Path) -> np.ndarray:
 
 
 def _load_numpy(path: Path, what: str):
-    """An array, or a dict for .npz files and pickled dicts (as 6-DOF GraspNet's demo frames)."""
+    """An array, or a dict for .npz files and pickled dicts (as 6-DOF GraspNet's demo frames).
+
+    NumPy's own loader runs arbitrary code from a pickled (object) array when asked to unpickle
+    it, so object arrays go through :class:`_ArraysOnly` instead, which builds nothing but
+    arrays, dtypes and Python's plain containers."""
     try:
         try:
             data = np.load(path, allow_pickle=False)
-        except ValueError:  # object arrays: a pickled dict
-            data = np.load(path, allow_pickle=True, encoding="latin1")
+        except ValueError:  # an object array: pickled
+            data = _load_object_npy(path)
     except (OSError, ValueError, EOFError) as exc:
         raise InputError(f"{what} '{path}' is not a readable NumPy file ({exc})") from None
     if isinstance(data, np.lib.npyio.NpzFile):
@@ -239,6 +244,52 @@ def _load_numpy(path: Path, what: str):
     if data.dtype == object and data.shape == ():
         return data.item()
     return data
+
+
+MAX_PICKLED_BYTES = 512 * 2**20  # an object .npy larger than this is refused before it is read
+
+
+def _load_object_npy(path: Path) -> np.ndarray:
+    """The object array of a ``.npy`` file, unpickled by :class:`_ArraysOnly`."""
+    from numpy.lib import format as npy_format
+
+    if path.stat().st_size > MAX_PICKLED_BYTES:
+        raise ValueError(f"an object array larger than {MAX_PICKLED_BYTES // 2**20} MiB")
+    with path.open("rb") as fh:
+        version = npy_format.read_magic(fh)
+        header = npy_format.read_array_header_1_0 if version == (1, 0) else npy_format.read_array_header_2_0
+        _, _, dtype = header(fh)
+        if not dtype.hasobject:
+            raise ValueError("not a pickled object array")
+        try:
+            data = _ArraysOnly(fh, encoding="latin1").load()
+        except (pickle.UnpicklingError, AttributeError, ImportError, IndexError, KeyError, TypeError) as exc:
+            raise ValueError(f"its pickled content is refused: {exc}") from None
+    if not isinstance(data, np.ndarray):
+        raise ValueError("its pickled content is not an array")
+    return data
+
+
+class _ArraysOnly(pickle.Unpickler):
+    """An unpickler that builds arrays, dtypes, NumPy scalars and plain containers only: any other
+    class or function a pickle names is refused, so loading runs none of the file's code."""
+
+    NUMPY = {("numpy._core.multiarray", "_reconstruct"), ("numpy._core._multiarray_umath", "_reconstruct"),
+             ("numpy._core.multiarray", "scalar"), ("numpy._core._multiarray_umath", "scalar"),
+             ("numpy", "ndarray"), ("numpy", "dtype")}
+
+    def find_class(self, module, name):
+        import importlib
+
+        if (module, name) == ("_codecs", "encode"):  # bytes pickled under protocol 2
+            import codecs
+
+            return codecs.encode
+        if module.startswith("numpy.core"):  # written by NumPy 1.x; NumPy 2 renamed the module
+            module = "numpy._core" + module[len("numpy.core"):]
+        if (module, name) not in self.NUMPY:
+            raise pickle.UnpicklingError(f"{module}.{name} is not an array type")
+        return getattr(importlib.import_module(module), name)
 
 
 def _dict_intrinsics(data: dict, intrinsics):
