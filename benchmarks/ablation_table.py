@@ -20,6 +20,7 @@ RUNS = [
     ("partial_default", "partial, default detector (every addition)"),
     ("partial_no_margins", "partial, default without clearance margins"),
     ("partial_no_hidden", "partial, default without the occlusion check"),
+    ("partial_no_palm_hidden", "partial, default without the palm's occlusion check"),
     ("partial_no_depth_search", "partial, default without the depth search near the table"),
     ("partial_no_robustness", "partial, default without the robustness pass"),
     ("partial_no_spread", "partial, default without spreading of the top k"),
