@@ -157,3 +157,26 @@ def test_a_pickled_dict_of_arrays_still_loads(tmp_path):
     np.save(path, payload, allow_pickle=True)
     cloud = load_cloud(path)
     assert cloud.points_world.shape == (48 * 64, 3) and np.allclose(cloud.points_world[:, 2], 0.8)
+
+
+def test_millimetre_cloud_and_pose_give_the_grasps_of_the_metre_scene(tmp_path):
+    import json
+
+    from normalgrasp.frames import invert_transform, rotate_vectors, transform_points
+
+    points, normals = scenes.box_on_table(spacing=0.003)
+    camera2world = scenes.look_at([0.45, 0.1, 0.55], [0.0, 0.0, 0.05])
+    world2camera = invert_transform(camera2world)
+    points_camera, normals_camera = transform_points(world2camera, points), rotate_vectors(world2camera, normals)
+    poses = {}
+    for units, scale in (("m", 1.0), ("mm", 1000.0)):
+        cloud, pose, out = tmp_path / f"{units}.npy", tmp_path / f"{units}.txt", tmp_path / f"{units}.json"
+        np.save(cloud, np.concatenate([points_camera * scale, normals_camera], axis=1))
+        pose_scaled = camera2world.copy()
+        pose_scaled[:3, 3] *= scale
+        np.savetxt(pose, pose_scaled)
+        proc = run("detect", cloud, "--camera-pose", pose, "--units", units, "-o", out, "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        poses[units] = np.array([g["pose"] for g in json.loads(out.read_text())["grasps"]])
+    assert len(poses["m"]) > 0 and poses["m"].shape == poses["mm"].shape
+    np.testing.assert_allclose(poses["mm"], poses["m"], atol=1e-6)

@@ -48,7 +48,7 @@ def _add_detect(sub):
     p.add_argument("--camera-pose", default=None, help="4x4 camera2world transform (.npy, .json or text)")
     p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"), default=None,
                    help="pinhole intrinsics in pixels, for depth images")
-    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates (default m)")
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates and of the camera pose's translation (default m)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--samples", type=int, default=None, help="number of sampled surface points, by farthest-point sampling (default: one every 2 mm of the objects, [sampling] spacing)")
     p.add_argument("--approach-cone", type=float, nargs=4, metavar=("AX", "AY", "AZ", "DEG"), default=None,

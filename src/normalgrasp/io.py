@@ -52,10 +52,11 @@ class Cloud:
 def make_cloud(points, normals=None, colors=None, camera2world=None, units: str = "m", source="<array>",
                viewpoint_world=None) -> Cloud:
     """Validate arrays given in the camera frame (or world frame if ``camera2world`` is None)
-    and return a :class:`Cloud` in the world frame. Rows with NaN or inf are dropped.
+    and return a :class:`Cloud` in the world frame, metres. Rows with NaN or inf are dropped.
 
     ``viewpoint_world (3,)`` overrides the camera position (default: the camera2world origin),
-    for clouds already in the world frame."""
+    for clouds already in the world frame. ``units`` applies to every length given: the points,
+    the translation of ``camera2world`` and ``viewpoint_world``."""
     if units not in UNITS:
         raise InputError(f"units must be one of {sorted(UNITS)}, got {units!r}")
     points = np.asarray(points, dtype=float)
@@ -84,7 +85,10 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
         normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
     if colors is not None:
         colors = colors[finite]
-    camera2world = np.eye(4) if camera2world is None else check_transform(camera2world, "camera2world")
+    camera2world = np.eye(4) if camera2world is None else check_transform(camera2world, "camera2world").copy()
+    camera2world[:3, 3] *= UNITS[units]  # the pose's translation is in the cloud's units
+    if viewpoint_world is not None:
+        viewpoint_world = np.asarray(viewpoint_world, float) * UNITS[units]
     if not np.allclose(camera2world, np.eye(4)):
         points = transform_points(camera2world, points)
         if normals is not None:
@@ -93,7 +97,7 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
         points_world=np.ascontiguousarray(points),
         normals_world=None if normals is None else np.ascontiguousarray(normals),
         colors=colors,
-        camera_position_world=camera2world[:3, 3].copy() if viewpoint_world is None else np.asarray(viewpoint_world, float),
+        camera_position_world=camera2world[:3, 3].copy() if viewpoint_world is None else viewpoint_world,
         camera2world=camera2world,
         source=source,
     )
