@@ -180,3 +180,16 @@ def test_millimetre_cloud_and_pose_give_the_grasps_of_the_metre_scene(tmp_path):
         poses[units] = np.array([g["pose"] for g in json.loads(out.read_text())["grasps"]])
     assert len(poses["m"]) > 0 and poses["m"].shape == poses["mm"].shape
     np.testing.assert_allclose(poses["mm"], poses["m"], atol=1e-6)
+
+
+@pytest.mark.parametrize("per_object", [True, False])
+def test_top_keeps_per_object_from_the_config_file(box_file, tmp_path, per_object):
+    import json
+
+    config = tmp_path / "c.toml"
+    config.write_text(f"[ranking]\nper_object = {str(per_object).lower()}\ntop_k = 7\n")
+    out = tmp_path / "g.json"
+    proc = run("detect", box_file, "--config", config, "--top", 3, "-o", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    ranking = json.loads(out.read_text())["meta"]["config"]["ranking"]
+    assert ranking["per_object"] is per_object and ranking["top_k"] == 3

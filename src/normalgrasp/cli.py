@@ -69,9 +69,10 @@ def run_detect(args) -> int:
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
-    overrides = {}
-    if args.top is not None or args.per_object:
-        overrides["ranking"] = {**({"top_k": args.top} if args.top is not None else {}), "per_object": args.per_object}
+    overrides = {}  # only the flags given: the rest stays as --config has it
+    ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
+    if ranking:
+        overrides["ranking"] = ranking
     if args.samples is not None:
         overrides["sampling"] = {"samples": args.samples}
     if args.approach_cone is not None:
