@@ -86,13 +86,42 @@ def test_depth_image_without_intrinsics(tmp_path):
     check_fails(run("detect", path, "-o", out), out, "--intrinsics")
 
 
+THESIS_GRIPPER = """name = "mine"
+max_opening = 0.10
+pad_width = 0.0175
+pad_height = 0.0175
+finger_thickness = 0.0075
+finger_depth = 0.0175
+finger_length = 0.0475
+palm_size = [0.21, 0.04, 0.08]
+"""
+
+
 def test_invalid_gripper_file_names_the_field(box_file, tmp_path):
     gripper = tmp_path / "g.toml"
-    gripper.write_text("max_opening = -0.1\n")
+    gripper.write_text(THESIS_GRIPPER.replace("max_opening = 0.10", "max_opening = -0.1"))
     out = tmp_path / "g.json"
     check_fails(run("detect", box_file, "-o", out, "--gripper", gripper), out, "max_opening")
-    gripper.write_text("max_openin = 0.1\n")
+    gripper.write_text(THESIS_GRIPPER.replace("max_opening", "max_openin"))
     check_fails(run("detect", box_file, "-o", out, "--gripper", gripper), out, "max_openin")
+
+
+def test_gripper_file_with_missing_fields_is_refused_by_name(box_file, tmp_path):
+    from normalgrasp.errors import ConfigError
+    from normalgrasp.gripper import PRESETS, load_gripper
+
+    gripper = tmp_path / "g.toml"
+    gripper.write_text("max_opening = 0.085\npad_width = 0.02\n")
+    out = tmp_path / "g.json"
+    proc = run("detect", box_file, "-o", out, "--gripper", gripper)
+    check_fails(proc, out, "missing", "name", "pad_height", "palm_size")
+    assert proc.returncode == ConfigError.exit_code
+    config = tmp_path / "c.toml"
+    config.write_text("[gripper]\n" + "\n".join(THESIS_GRIPPER.splitlines()[1:]))
+    check_fails(run("detect", box_file, "-o", out, "--config", config), out, "missing", "name")
+    gripper.write_text(THESIS_GRIPPER)
+    assert load_gripper(gripper).name == "mine"
+    assert [load_gripper(name).name for name in PRESETS] == list(PRESETS)
 
 
 def test_no_plane(tmp_path):

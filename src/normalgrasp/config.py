@@ -15,7 +15,7 @@ from .collision import CollisionParams
 from .completion import CompletionParams
 from .contacts import ContactParams
 from .errors import ConfigError
-from .gripper import GripperGeometry, load_gripper
+from .gripper import GripperGeometry, gripper_from_dict, load_gripper
 from .normals import NormalParams
 from .preprocess import PreprocessParams
 from .ranking import RankingParams
@@ -112,13 +112,7 @@ def load_config(path: "str | Path | None" = None, gripper=None, **overrides) -> 
             if name == "seed":
                 config = dataclasses.replace(config, seed=int(values))
             elif name == "gripper":
-                from .gripper import gripper_from_toml  # noqa: F401  (same validation path)
-
-                known = {f.name for f in dataclasses.fields(GripperGeometry)}
-                bad = sorted(set(values) - known)
-                if bad:
-                    raise ConfigError(f"{path}: unknown gripper field '{bad[0]}'")
-                config = dataclasses.replace(config, gripper=GripperGeometry(**values))
+                config = dataclasses.replace(config, gripper=gripper_from_dict(values, f"{path} [gripper]"))
             else:
                 known = {f.name for f in dataclasses.fields(STAGES[name])}
                 bad = sorted(set(values) - known)

@@ -113,7 +113,7 @@ class GripperGeometry:
 def load_gripper(spec: "str | Path | GripperGeometry | None" = None) -> GripperGeometry:
     """A gripper from a preset name (``thesis``, ``short``, ``franka``, ``robotiq-2f85``) or a TOML file.
 
-    The TOML file holds the fields of :class:`GripperGeometry` at top level (metres).
+    The TOML file holds every field of :class:`GripperGeometry` at top level (metres).
     """
     if spec is None:
         spec = "thesis"
@@ -130,13 +130,21 @@ def load_gripper(spec: "str | Path | GripperGeometry | None" = None) -> GripperG
 
 
 def gripper_from_toml(text: str, source: str) -> GripperGeometry:
-    """Parse a gripper TOML text; unknown or missing fields are refused by name."""
+    """Parse a gripper TOML text (the fields at top level or in a ``[gripper]`` table)."""
     from .config import parse_toml
 
     data = parse_toml(text, source)
-    data = data.get("gripper", data)
-    known = {f.name for f in dataclasses.fields(GripperGeometry)}
-    unknown = sorted(set(data) - known)
+    return gripper_from_dict(data.get("gripper", data), source)
+
+
+def gripper_from_dict(data: dict, source: str) -> GripperGeometry:
+    """A gripper from every field of :class:`GripperGeometry`; unknown or missing fields are
+    refused by name, so no field silently takes the thesis gripper's value."""
+    known = [f.name for f in dataclasses.fields(GripperGeometry)]
+    unknown = sorted(set(data) - set(known))
     if unknown:
         raise ConfigError(f"{source}: unknown gripper field '{unknown[0]}' (known: {', '.join(sorted(known))})")
+    missing = [name for name in known if name not in data]
+    if missing:
+        raise ConfigError(f"{source}: gripper fields missing: {', '.join(missing)} (a gripper file gives every field)")
     return GripperGeometry(**data)
