@@ -222,3 +222,44 @@ def test_top_keeps_per_object_from_the_config_file(box_file, tmp_path, per_objec
     assert proc.returncode == 0, proc.stderr
     ranking = json.loads(out.read_text())["meta"]["config"]["ranking"]
     assert ranking["per_object"] is per_object and ranking["top_k"] == 3
+
+
+@pytest.fixture
+def modules(tmp_path, monkeypatch):
+    """Importable modules: one whose own dependency is absent, two with bugs in their imports."""
+    (tmp_path / "ng_needs_absent.py").write_text("import ng_absent_package\n")
+    (tmp_path / "ng_bad_name.py").write_text("from os import no_such_name\n")
+    (tmp_path / "ng_bad_internal.py").write_text("import normalgrasp.no_such_module\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+
+def test_require_names_pip_only_when_the_optional_package_itself_is_missing(modules):
+    from normalgrasp.errors import MissingExtraError, require
+
+    for module in ("ng_absent_package", "ng_absent_package.sub"):
+        with pytest.raises(MissingExtraError, match="pip install 'normalgrasp\\[viz\\]'"):
+            require(module, "viz")
+    for module in ("ng_needs_absent", "ng_bad_name", "ng_bad_internal"):
+        with pytest.raises(ImportError) as caught:
+            require(module, "viz")
+        assert not isinstance(caught.value, MissingExtraError), module
+
+
+def test_subcommand_reports_a_missing_package_but_raises_a_bug(modules):
+    import argparse
+
+    from normalgrasp.cli import _add_plugin
+    from normalgrasp.errors import MissingExtraError
+
+    def run_plugin(module):
+        parser = argparse.ArgumentParser()
+        _add_plugin(parser.add_subparsers(), "x", module, "sim", "a plugin")
+        args = parser.parse_args(["x"])
+        return args.run(args)
+
+    with pytest.raises(MissingExtraError, match="ng_absent_package.*normalgrasp\\[sim\\]"):
+        run_plugin("ng_needs_absent")
+    for module in ("ng_bad_name", "ng_bad_internal"):
+        with pytest.raises(ImportError) as caught:
+            run_plugin(module)
+        assert not isinstance(caught.value, MissingExtraError), module

@@ -145,7 +145,11 @@ def _viz_outputs(out: Path) -> list:
         import matplotlib  # noqa: F401
 
         import normalgrasp.viz  # noqa: F401
-    except ImportError:
+    except ImportError as exc:
+        from .errors import missing_package
+
+        if missing_package(exc) is None:
+            raise
         return []
     return ["--html", str(out / "view.html"), "--png", str(out / "view.png")]
 
@@ -200,19 +204,23 @@ def _add_plugin(sub, name: str, module: str, extra: str, help_text: str):
     p = sub.add_parser(name, help=help_text, description=help_text)
     try:
         mod = importlib.import_module(module)
-    except ImportError as exc:
-        missing = str(exc)
+    except ImportError as exc:  # reported when the subcommand runs, so the others still work
         p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(run=lambda args: _missing(name, extra, missing))
+        p.set_defaults(run=lambda args, error=exc: _plugin_failed(name, extra, error))
         return
     mod.add_arguments(p)
     p.set_defaults(run=mod.run)
 
 
-def _missing(name: str, extra: str, why: str) -> int:
-    from .errors import MissingExtraError
+def _plugin_failed(name: str, extra: str, error: ImportError) -> int:
+    """A missing package of the extra is named with its pip command; any other ImportError is a
+    bug and is raised as it is."""
+    from .errors import MissingExtraError, missing_package
 
-    raise MissingExtraError(f"'normalgrasp {name}' needs optional packages ({why}): pip install 'normalgrasp[{extra}]'")
+    package = missing_package(error)
+    if package is None:
+        raise error
+    raise MissingExtraError(f"'normalgrasp {name}' needs the optional package '{package}': pip install 'normalgrasp[{extra}]'")
 
 
 def _usage(message: str) -> NormalGraspError:

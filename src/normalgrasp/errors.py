@@ -25,13 +25,26 @@ class MissingExtraError(NormalGraspError, ImportError):
     exit_code = 4
 
 
+def missing_package(exc: ImportError) -> "str | None":
+    """The package whose absence ``exc`` reports (``'mujoco'`` for ``import mujoco.viewer``), or
+    None when ``exc`` is something else: a name missing from an installed module, or a module of
+    normalgrasp itself (a bug, never a missing extra)."""
+    name = getattr(exc, "name", None)
+    if not isinstance(exc, ModuleNotFoundError) or not name or name.split(".")[0] == "normalgrasp":
+        return None
+    return name.split(".")[0]
+
+
 def require(module: str, extra: str):
-    """Import an optional module, or raise MissingExtraError naming the pip command."""
+    """Import an optional module, or raise MissingExtraError naming the pip command when that
+    module itself is not installed; any other ImportError (one raised inside it) propagates."""
     import importlib
 
     try:
         return importlib.import_module(module)
     except ImportError as exc:
+        if missing_package(exc) != module.split(".")[0]:
+            raise
         raise MissingExtraError(
             f"this feature needs the optional package '{module.split('.')[0]}': "
             f"pip install 'normalgrasp[{extra}]'"
