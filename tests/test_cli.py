@@ -263,3 +263,70 @@ def test_subcommand_reports_a_missing_package_but_raises_a_bug(modules):
         with pytest.raises(ImportError) as caught:
             run_plugin(module)
         assert not isinstance(caught.value, MissingExtraError), module
+
+
+@pytest.mark.parametrize("config,words", [
+    ('seed = "abc"\n', ("seed", "integer")),
+    ("seed = -1\n", ("seed", ">= 0")),
+    ('[preprocess]\nroi_min = "a"\nroi_max = [1, 1, 1]\n', ("[preprocess] roi_min", "list of numbers")),
+    ("[preprocess]\nroi_min = [0, 0]\nroi_max = [1, 1]\n", ("roi_min", "three")),
+    ('[preprocess]\ntable = "no"\n', ("table", "true or false")),
+    ('[collision]\napproach_axis = "down"\n', ("approach_axis", "list of numbers")),
+    ("[sampling]\nsamples = 100.5\n", ("samples", "integer")),
+    ("[ranking]\ntop_k = 2.5\n", ("[ranking] top_k must be an integer", "2.5")),
+    ('[ranking]\ntop_k = "5"\n', ("top_k", "integer")),
+    ("[ranking]\nper_object = 1\n", ("per_object", "true or false")),
+    ("[ranking]\nmin_score = nan\n", ("min_score", "number")),
+    ("ranking = 3\n", ("ranking", "table")),
+    ("[ranking]\ntop_kk = 3\n", ("unknown key 'top_kk'",)),
+    ("[gripper]\n" + THESIS_GRIPPER.replace("[0.21, 0.04, 0.08]", '"big"'), ("[gripper] palm_size", "list of numbers")),
+    ("[gripper]\n" + THESIS_GRIPPER.replace("0.0175", "true"), ("[gripper] pad_width", "number")),
+    (b"[ranking]\ntop_k = 3  # \xff\n", ("c.toml", "UTF-8")),
+])
+def test_config_values_of_the_wrong_type_are_refused_by_key(box_file, tmp_path, config, words):
+    from normalgrasp.errors import ConfigError
+
+    path = tmp_path / "c.toml"
+    path.write_bytes(config if isinstance(config, bytes) else config.encode())
+    out = tmp_path / "g.json"
+    proc = run("detect", box_file, "--config", path, "-o", out)
+    check_fails(proc, out, *words)
+    assert proc.returncode == ConfigError.exit_code
+
+
+@pytest.mark.parametrize("gripper,words", [
+    (THESIS_GRIPPER.replace("[0.21, 0.04, 0.08]", '"big"'), ("palm_size", "list of numbers")),
+    (THESIS_GRIPPER.replace('"mine"', "3"), ("name", "string")),
+    (THESIS_GRIPPER.encode() + b"# \xe9\n", ("g.toml", "UTF-8")),
+    (None, ("seed", ">= 0")),  # --seed -1
+])
+def test_gripper_values_of_the_wrong_type_and_a_negative_seed_flag(box_file, tmp_path, gripper, words):
+    from normalgrasp.errors import ConfigError
+
+    path = tmp_path / "g.toml"
+    out = tmp_path / "g.json"
+    if gripper is None:
+        proc = run("detect", box_file, "--seed", -1, "-o", out)
+    else:
+        path.write_bytes(gripper if isinstance(gripper, bytes) else gripper.encode())
+        proc = run("detect", box_file, "--gripper", path, "-o", out)
+    check_fails(proc, out, *words)
+    assert proc.returncode == ConfigError.exit_code
+
+
+def test_config_fields_are_checked_by_their_annotation():
+    import json
+
+    from normalgrasp.config import DetectorConfig
+    from normalgrasp.errors import ConfigError
+
+    config = DetectorConfig(seed=np.int64(4)).replace(
+        ranking={"top_k": np.int64(3), "min_score": 0}, collision={"approach_axis": [0, 0, -1]})
+    assert config.ranking.top_k == 3 and isinstance(config.ranking.min_score, float)
+    assert config.collision.approach_axis == (0.0, 0.0, -1.0) and config.seed == 4
+    json.dumps(config.to_dict())
+    assert DetectorConfig().replace(sampling={"samples": None}).sampling.samples is None
+    for stage, values in [("ranking", {"top_k": True}), ("ranking", {"per_object": 0}), ("sampling", {"widths": [0.05, "a"]}),
+                          ("normals", {"orientation": 1}), ("ranking", 3)]:
+        with pytest.raises(ConfigError, match=f"config \\[{stage}\\]"):
+            DetectorConfig().replace(**{stage: values})

@@ -126,7 +126,9 @@ def load_gripper(spec: "str | Path | GripperGeometry | None" = None) -> GripperG
     path = Path(spec)
     if not path.is_file():
         raise ConfigError(f"gripper '{spec}' is neither a preset ({', '.join(PRESETS)}) nor a readable TOML file")
-    return gripper_from_toml(path.read_text(), str(path))
+    from .config import read_toml_text
+
+    return gripper_from_toml(read_toml_text(path), str(path))
 
 
 def gripper_from_toml(text: str, source: str) -> GripperGeometry:
@@ -134,17 +136,17 @@ def gripper_from_toml(text: str, source: str) -> GripperGeometry:
     from .config import parse_toml
 
     data = parse_toml(text, source)
-    return gripper_from_dict(data.get("gripper", data), source)
+    return gripper_from_dict(data.get("gripper", data), f"gripper '{source}'")
 
 
-def gripper_from_dict(data: dict, source: str) -> GripperGeometry:
-    """A gripper from every field of :class:`GripperGeometry`; unknown or missing fields are
-    refused by name, so no field silently takes the thesis gripper's value."""
-    known = [f.name for f in dataclasses.fields(GripperGeometry)]
-    unknown = sorted(set(data) - set(known))
-    if unknown:
-        raise ConfigError(f"{source}: unknown gripper field '{unknown[0]}' (known: {', '.join(sorted(known))})")
-    missing = [name for name in known if name not in data]
+def gripper_from_dict(data: dict, where: str) -> GripperGeometry:
+    """A gripper from every field of :class:`GripperGeometry`; unknown or missing fields and
+    values of the wrong type are refused by name (in a message starting with ``where``), so no
+    field silently takes the thesis gripper's value."""
+    from .config import checked
+
+    values = checked(GripperGeometry, data, where)
+    missing = [f.name for f in dataclasses.fields(GripperGeometry) if f.name not in values]
     if missing:
-        raise ConfigError(f"{source}: gripper fields missing: {', '.join(missing)} (a gripper file gives every field)")
-    return GripperGeometry(**data)
+        raise ConfigError(f"{where}: fields missing: {', '.join(missing)} (a gripper gives every field)")
+    return GripperGeometry(**values)

@@ -66,6 +66,8 @@ class PreprocessParams:
             raise _config_error("preprocess.plane_iterations and cluster_min_points must be >= 1, outlier_neighbors >= 0")
         if (self.roi_min is None) != (self.roi_max is None):
             raise _config_error("preprocess.roi_min and roi_max must be given together")
+        if self.roi_min is not None and not (len(self.roi_min) == len(self.roi_max) == 3):
+            raise _config_error(f"preprocess.roi_min and roi_max must be three numbers (x, y, z), got {self.roi_min!r}, {self.roi_max!r}")
 
 
 def _config_error(message):
