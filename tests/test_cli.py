@@ -330,3 +330,56 @@ def test_config_fields_are_checked_by_their_annotation():
                           ("normals", {"orientation": 1}), ("ranking", 3)]:
         with pytest.raises(ConfigError, match=f"config \\[{stage}\\]"):
             DetectorConfig().replace(**{stage: values})
+
+
+def _depth_dict(path, **values):
+    """A depth frame as 6-DOF GraspNet stores it (a pickled dict in .npy) or as an .npz."""
+    values = {"depth": np.full((48, 64), 0.8, dtype=np.float32), **values}
+    if path.suffix == ".npz":
+        np.savez(path, **values)
+    else:
+        payload = np.empty((), dtype=object)
+        payload[()] = values
+        np.save(path, payload, allow_pickle=True)
+    return path
+
+
+@pytest.mark.parametrize("name", ["frame.npz", "frame.npy"])
+def test_depth_dict_with_string_intrinsics(tmp_path, name):
+    from normalgrasp.errors import InputError
+
+    frame = _depth_dict(tmp_path / name, intrinsics_matrix="fx=50 fy=50")
+    out = tmp_path / "g.json"
+    proc = run("detect", frame, "-o", out)
+    check_fails(proc, out, "intrinsics", "numbers")
+    assert proc.returncode == InputError.exit_code
+    pose = tmp_path / "pose.txt"
+    np.savetxt(pose, np.eye(4))
+    fused = tmp_path / "fused.ply"
+    check_fails(run("fuse", frame, "--poses", pose, "-o", fused), fused, "intrinsics", "numbers")
+
+
+def test_npy_of_strings(tmp_path):
+    from normalgrasp.errors import InputError
+
+    path = tmp_path / "words.npy"
+    np.save(path, np.array([["a", "b", "c"], ["d", "e", "f"]]))
+    out = tmp_path / "g.json"
+    proc = run("detect", path, "-o", out)
+    check_fails(proc, out, "words.npy", "numbers")
+    assert proc.returncode == InputError.exit_code
+    points = tmp_path / "points.npz"
+    np.savez(points, points=np.array(["1 2 3"]))
+    check_fails(run("detect", points, "-o", out), out, "points", "numbers")
+
+
+@pytest.mark.parametrize("content", ['{"camera2world": "identity"}', '"identity"', '{"camera2world": [[1, 0], [0]]}'])
+def test_camera_pose_json_that_holds_no_numbers(box_file, tmp_path, content):
+    from normalgrasp.errors import InputError
+
+    pose = tmp_path / "pose.json"
+    pose.write_text(content)
+    out = tmp_path / "g.json"
+    proc = run("detect", box_file, "--camera-pose", pose, "-o", out)
+    check_fails(proc, out, "pose.json", "numbers")
+    assert proc.returncode == InputError.exit_code

@@ -24,9 +24,22 @@ import numpy as np
 from .errors import InputError
 
 
+def as_floats(value, name: str) -> np.ndarray:
+    """``value`` as a float array, or an InputError naming ``name`` when it does not hold numbers
+    (strings, objects, lists of unequal length)."""
+    try:
+        array = np.asarray(value)
+    except ValueError:  # lists of unequal length
+        array = None
+    if array is None or array.dtype.kind not in "biuf":
+        got = f"an array of {array.dtype}" if isinstance(value, np.ndarray) else repr(value)[:60]
+        raise InputError(f"{name} must hold numbers, got {got}")
+    return array.astype(float)
+
+
 def check_transform(A2B, name: str = "transform") -> np.ndarray:
     """Return ``A2B`` as a (4, 4) float array, or raise InputError naming what is wrong."""
-    T = np.asarray(A2B, dtype=float)
+    T = as_floats(A2B, name)
     if T.shape != (4, 4):
         raise InputError(f"{name} must be a 4x4 matrix, got shape {T.shape}")
     if not np.all(np.isfinite(T)):

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .frames import check_transform, transform_points, rotate_vectors
+from .frames import as_floats, check_transform, transform_points, rotate_vectors
 
 UNITS = {"m": 1.0, "mm": 0.001}
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".pts", ".txt", ".npy", ".npz", ".png")
@@ -59,17 +59,17 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
     the translation of ``camera2world`` and ``viewpoint_world``."""
     if units not in UNITS:
         raise InputError(f"units must be one of {sorted(UNITS)}, got {units!r}")
-    points = np.asarray(points, dtype=float)
+    points = as_floats(points, f"{source}: points")
     if points.ndim != 2 or points.shape[1] not in (3, 6):
         raise InputError(f"{source}: points must have shape (n, 3) or (n, 6), got {points.shape}")
     if points.shape[1] == 6:
         points, normals = points[:, :3], points[:, 3:]
     if normals is not None:
-        normals = np.asarray(normals, dtype=float)
+        normals = as_floats(normals, f"{source}: normals")
         if normals.shape != points.shape:
             raise InputError(f"{source}: normals shape {normals.shape} does not match points {points.shape}")
     if colors is not None:
-        colors = np.asarray(colors, dtype=float)
+        colors = as_floats(colors, f"{source}: colors")
         if colors.shape != points.shape:
             colors = None
     finite = np.all(np.isfinite(points), axis=1)
@@ -110,7 +110,7 @@ def points_from_depth(depth_m: np.ndarray, intrinsics) -> np.ndarray:
     Camera frame: x right, y down, z forward (OpenCV).
     """
     fx, fy, cx, cy = intrinsics_tuple(intrinsics)
-    depth_m = np.asarray(depth_m, dtype=float)
+    depth_m = as_floats(depth_m, "a depth image")
     if depth_m.ndim != 2:
         raise InputError(f"a depth image must be 2-D (h, w), got shape {depth_m.shape}")
     v, u = np.nonzero(np.isfinite(depth_m) & (depth_m > 0))
@@ -121,7 +121,7 @@ def points_from_depth(depth_m: np.ndarray, intrinsics) -> np.ndarray:
 def intrinsics_tuple(intrinsics) -> tuple:
     if intrinsics is None:
         raise InputError("a depth image needs camera intrinsics: pass --intrinsics FX FY CX CY (pixels)")
-    K = np.asarray(intrinsics, dtype=float)
+    K = as_floats(intrinsics, "intrinsics")
     if K.shape == (3, 3):
         K = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
     if K.shape != (4,) or not np.all(np.isfinite(K)) or K[0] <= 0 or K[1] <= 0:
@@ -141,8 +141,8 @@ def read_depth(path, intrinsics=None):
     if isinstance(data, dict):
         if "depth" not in data:
             raise InputError(f"depth frame '{path}' holds keys {sorted(data)}; expected 'depth'")
-        return np.asarray(data["depth"], float), intrinsics_tuple(_dict_intrinsics(data, intrinsics))
-    data = np.asarray(data, dtype=float)
+        return as_floats(data["depth"], f"depth frame '{path}': depth"), intrinsics_tuple(_dict_intrinsics(data, intrinsics))
+    data = as_floats(data, f"depth frame '{path}'")
     if data.ndim != 2 or min(data.shape) < 2:
         raise InputError(f"depth frame '{path}': expected a 2-D depth image, got an array of shape {data.shape}")
     return data, intrinsics_tuple(intrinsics)
@@ -309,11 +309,11 @@ def _read_numpy(path: Path, intrinsics):
         if "depth" in data:
             return points_from_depth(data["depth"], _dict_intrinsics(data, intrinsics)), None
         if "points" in data:
-            return np.asarray(data["points"], dtype=float), data.get("normals")
+            return as_floats(data["points"], f"input '{path}': points"), data.get("normals")
         raise InputError(f"input '{path}' holds keys {sorted(data)}; expected 'points' or 'depth' (+ intrinsics)")
-    data = np.asarray(data)
+    data = as_floats(data, f"input '{path}'")
     if data.ndim == 2 and data.shape[1] in (3, 6):
-        return data.astype(float), None
+        return data, None
     if data.ndim == 2:
         return points_from_depth(data, intrinsics), None
     raise InputError(f"input '{path}': array of shape {data.shape} is neither points (n x 3 / n x 6) nor a depth image")
