@@ -383,3 +383,63 @@ def test_camera_pose_json_that_holds_no_numbers(box_file, tmp_path, content):
     proc = run("detect", box_file, "--camera-pose", pose, "-o", out)
     check_fails(proc, out, "pose.json", "numbers")
     assert proc.returncode == InputError.exit_code
+
+
+@pytest.mark.parametrize("extra", [(), ("--format", "graspnet")])
+def test_output_naming_the_input_is_refused_and_the_input_kept(box_file, tmp_path, extra):
+    from normalgrasp.errors import InputError
+
+    before = box_file.read_bytes()
+    for output in (box_file, f"./{box_file.name}"):  # the same file, spelled another way
+        proc = run("detect", box_file, "-o", output, *extra, cwd=tmp_path)
+        assert proc.returncode == InputError.exit_code
+        assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
+        assert box_file.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [box_file.name]
+    pose = tmp_path / "pose.txt"
+    np.savetxt(pose, np.eye(4))
+    proc = run("detect", box_file, "--camera-pose", pose, "-o", tmp_path / "g.json", "--html", pose)
+    assert proc.returncode == InputError.exit_code and "pose.txt" in proc.stderr
+    assert np.allclose(np.loadtxt(pose), np.eye(4)) and not (tmp_path / "g.json").exists()
+
+
+@pytest.mark.parametrize("name,extra", [("g.json", ("--format", "graspnet")), ("g.npy", ()), ("g.npy", ("--format", "json"))])
+def test_output_suffix_must_match_the_format(box_file, tmp_path, name, extra):
+    out = tmp_path / name
+    proc = run("detect", box_file, "-o", out, *extra)
+    check_fails(proc, out, name, "--format")
+    assert proc.returncode == 2
+
+
+def test_output_that_is_a_directory_or_in_no_writable_folder(box_file, tmp_path):
+    from normalgrasp.errors import InputError
+    from normalgrasp.io import write_atomic
+
+    folder = tmp_path / "out"
+    folder.mkdir()
+    a_file = tmp_path / "afile"
+    a_file.write_text("keep\n")
+    out = tmp_path / "g.json"
+    for args, words in [(("-o", folder), ("out'", "directory")), (("-o", a_file / "g.json"), ("afile", "not a folder")),
+                        (("-o", out, "--png", folder), ("out'", "directory"))]:
+        proc = run("detect", box_file, *args)
+        check_fails(proc, out, *words)
+        assert proc.returncode == InputError.exit_code
+    assert list(folder.iterdir()) == [] and a_file.read_text() == "keep\n"
+    with pytest.raises(InputError, match="directory"):
+        write_atomic(folder, lambda f: f.write(b"x"))
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() == 0,
+                    reason="root writes into read-only folders")
+def test_output_in_a_read_only_folder(box_file, tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    out = folder / "g.json"
+    try:
+        proc = run("detect", box_file, "-o", out)
+        check_fails(proc, out, "ro", "not writable")
+        assert proc.returncode == 2 and list(folder.iterdir()) == []
+    finally:
+        folder.chmod(0o700)

@@ -15,6 +15,7 @@ from pathlib import Path
 from .errors import NormalGraspError
 
 EXIT_NO_GRASP = 5
+SUFFIXES = {"json": ".json", "graspnet": ".npy"}  # what each --format writes
 
 
 class Progress:
@@ -64,11 +65,19 @@ def _add_detect(sub):
 
 def run_detect(args) -> int:
     from .config import load_config
-    from .io import load_camera_pose, load_cloud, write_graspnet, write_json
+    from .errors import InputError
+    from .io import check_output, load_camera_pose, load_cloud, write_graspnet, write_json
     from .pipeline import detect
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
+    suffix = Path(args.output).suffix.lower()
+    if suffix and suffix != SUFFIXES[args.format]:
+        raise InputError(f"output '{args.output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
+                         f"(formats: {', '.join(f'{k} {v}' for k, v in SUFFIXES.items())})")
+    for output in (args.output, args.html, args.png):
+        if output is not None:
+            check_output(output, (args.input, args.camera_pose, args.config, args.gripper))
     overrides = {}  # only the flags given: the rest stays as --config has it
     ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
     if ranking:
@@ -171,8 +180,9 @@ def run_fuse(args) -> int:
     import numpy as np
 
     from .fusion import Frame, fuse
-    from .io import load_camera_pose, read_depth, write_atomic
+    from .io import check_output, load_camera_pose, read_depth, write_atomic
 
+    check_output(args.output, args.frames + args.poses)
     if len(args.poses) != len(args.frames):
         raise _usage(f"--poses needs one pose per frame: {len(args.frames)} frames, {len(args.poses)} poses")
     if not args.voxel > 0:

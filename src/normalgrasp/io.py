@@ -319,11 +319,30 @@ def _read_numpy(path: Path, intrinsics):
     raise InputError(f"input '{path}': array of shape {data.shape} is neither points (n x 3 / n x 6) nor a depth image")
 
 
+def check_output(path, inputs=()) -> Path:
+    """``path`` as a Path, or an InputError naming it, before anything is written, when it is one
+    of the files ``inputs``, a directory, or in a folder that cannot be written."""
+    path = Path(path)
+    if any(Path(i).is_file() and path.resolve() == Path(i).resolve() for i in inputs if i is not None):
+        raise InputError(f"output '{path}' is an input file: it would be overwritten; give another output path")
+    if path.is_dir():
+        raise InputError(f"output '{path}' is a directory; give a file name")
+    folder = next(p for p in path.absolute().parents if p.exists())  # the one that holds, or will hold, path
+    if not folder.is_dir():
+        raise InputError(f"cannot write '{path}': '{folder}' is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write '{path}': the folder '{folder}' is not writable")
+    return path
+
+
 def write_atomic(path, write) -> None:
     """Call ``write(file)`` on a temporary file beside ``path`` and rename it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    path = check_output(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
