@@ -411,6 +411,11 @@ def test_output_suffix_must_match_the_format(box_file, tmp_path, name, extra):
     assert proc.returncode == 2
 
 
+def test_graspnet_format_writes_grasps_npy_by_default(box_file, tmp_path):
+    assert run("detect", box_file, "--format", "graspnet", "--quiet", cwd=tmp_path).returncode == 0
+    assert np.load(tmp_path / "grasps.npy").shape[1] == 17 and not (tmp_path / "grasps.json").exists()
+
+
 def test_output_that_is_a_directory_or_in_no_writable_folder(box_file, tmp_path):
     from normalgrasp.errors import InputError
     from normalgrasp.io import write_atomic

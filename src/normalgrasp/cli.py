@@ -40,7 +40,7 @@ def _add_detect(sub):
     p = sub.add_parser("detect", help="detect grasps on a point cloud or depth image",
                        description="Detect ranked parallel-jaw grasps on INPUT and write them to a file.")
     p.add_argument("input", help="cloud file: .ply .pcd .xyz .txt .npy .npz, or a depth .png/.npy with --intrinsics")
-    p.add_argument("-o", "--output", default="grasps.json", help="output file (default: grasps.json)")
+    p.add_argument("-o", "--output", default=None, help="output file (default: grasps.json, grasps.npy with --format graspnet)")
     p.add_argument("--format", choices=("json", "graspnet"), default="json",
                    help="json (normalgrasp schema) or graspnet (GraspNet-1Billion GraspGroup .npy)")
     p.add_argument("--gripper", default=None, help="preset (thesis, short, franka, robotiq-2f85) or a TOML file; default thesis")
@@ -71,13 +71,14 @@ def run_detect(args) -> int:
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
-    suffix = Path(args.output).suffix.lower()
+    output = args.output or f"grasps{SUFFIXES[args.format]}"
+    suffix = Path(output).suffix.lower()
     if suffix and suffix != SUFFIXES[args.format]:
-        raise InputError(f"output '{args.output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
+        raise InputError(f"output '{output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
                          f"(formats: {', '.join(f'{k} {v}' for k, v in SUFFIXES.items())})")
-    for output in (args.output, args.html, args.png):
-        if output is not None:
-            check_output(output, (args.input, args.camera_pose, args.config, args.gripper))
+    for path in (output, args.html, args.png):
+        if path is not None:
+            check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
     overrides = {}  # only the flags given: the rest stays as --config has it
     ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
     if ranking:
@@ -103,9 +104,9 @@ def run_detect(args) -> int:
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
     progress.close()
     if args.format == "graspnet":
-        write_graspnet(result, args.output)
+        write_graspnet(result, output)
     else:
-        write_json(result, args.output)
+        write_json(result, output)
     if args.html or args.png:
         from .viz import render
 
@@ -114,7 +115,7 @@ def run_detect(args) -> int:
         print(json.dumps(result.to_dict(), indent=1))
     elif not args.quiet:
         print(result.table())
-        print(f"{len(result)} grasps in {result.seconds:.2f} s -> {args.output}")
+        print(f"{len(result)} grasps in {result.seconds:.2f} s -> {output}")
     if not len(result):
         print(f"normalgrasp: no grasp found: {result.reason}", file=sys.stderr)
         return EXIT_NO_GRASP
