@@ -314,6 +314,11 @@ def test_gripper_values_of_the_wrong_type_and_a_negative_seed_flag(box_file, tmp
     assert proc.returncode == ConfigError.exit_code
 
 
+def test_demo_refuses_a_negative_seed(tmp_path):
+    out = tmp_path / "demo"
+    check_fails(run("demo", "--seed", -1, "-o", out), out, "--seed", ">= 0")
+
+
 def test_config_fields_are_checked_by_their_annotation():
     import json
 

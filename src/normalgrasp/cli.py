@@ -137,6 +137,8 @@ def run_demo(args) -> int:
     from .io import write_atomic
     from .scenes import tabletop
 
+    if args.seed < 0:
+        raise _usage(f"--seed must be an integer >= 0, got {args.seed}")
     out = Path(args.output)
     points_camera, camera2world = tabletop(seed=args.seed)
     cloud_path, pose_path = out / "tabletop.npy", out / "camera2world.txt"
