@@ -86,13 +86,42 @@ def test_depth_image_without_intrinsics(tmp_path):
     check_fails(run("detect", path, "-o", out), out, "--intrinsics")
 
 
+THESIS_GRIPPER = """name = "mine"
+max_opening = 0.10
+pad_width = 0.0175
+pad_height = 0.0175
+finger_thickness = 0.0075
+finger_depth = 0.0175
+finger_length = 0.0475
+palm_size = [0.21, 0.04, 0.08]
+"""
+
+
 def test_invalid_gripper_file_names_the_field(box_file, tmp_path):
     gripper = tmp_path / "g.toml"
-    gripper.write_text("max_opening = -0.1\n")
+    gripper.write_text(THESIS_GRIPPER.replace("max_opening = 0.10", "max_opening = -0.1"))
     out = tmp_path / "g.json"
     check_fails(run("detect", box_file, "-o", out, "--gripper", gripper), out, "max_opening")
-    gripper.write_text("max_openin = 0.1\n")
+    gripper.write_text(THESIS_GRIPPER.replace("max_opening", "max_openin"))
     check_fails(run("detect", box_file, "-o", out, "--gripper", gripper), out, "max_openin")
+
+
+def test_gripper_file_with_missing_fields_is_refused_by_name(box_file, tmp_path):
+    from normalgrasp.errors import ConfigError
+    from normalgrasp.gripper import PRESETS, load_gripper
+
+    gripper = tmp_path / "g.toml"
+    gripper.write_text("max_opening = 0.085\npad_width = 0.02\n")
+    out = tmp_path / "g.json"
+    proc = run("detect", box_file, "-o", out, "--gripper", gripper)
+    check_fails(proc, out, "missing", "name", "pad_height", "palm_size")
+    assert proc.returncode == ConfigError.exit_code
+    config = tmp_path / "c.toml"
+    config.write_text("[gripper]\n" + "\n".join(THESIS_GRIPPER.splitlines()[1:]))
+    check_fails(run("detect", box_file, "-o", out, "--config", config), out, "missing", "name")
+    gripper.write_text(THESIS_GRIPPER)
+    assert load_gripper(gripper).name == "mine"
+    assert [load_gripper(name).name for name in PRESETS] == list(PRESETS)
 
 
 def test_no_plane(tmp_path):
@@ -157,3 +186,270 @@ def test_a_pickled_dict_of_arrays_still_loads(tmp_path):
     np.save(path, payload, allow_pickle=True)
     cloud = load_cloud(path)
     assert cloud.points_world.shape == (48 * 64, 3) and np.allclose(cloud.points_world[:, 2], 0.8)
+
+
+def test_millimetre_cloud_and_pose_give_the_grasps_of_the_metre_scene(tmp_path):
+    import json
+
+    from normalgrasp.frames import invert_transform, rotate_vectors, transform_points
+
+    points, normals = scenes.box_on_table(spacing=0.003)
+    camera2world = scenes.look_at([0.45, 0.1, 0.55], [0.0, 0.0, 0.05])
+    world2camera = invert_transform(camera2world)
+    points_camera, normals_camera = transform_points(world2camera, points), rotate_vectors(world2camera, normals)
+    poses = {}
+    for units, scale in (("m", 1.0), ("mm", 1000.0)):
+        cloud, pose, out = tmp_path / f"{units}.npy", tmp_path / f"{units}.txt", tmp_path / f"{units}.json"
+        np.save(cloud, np.concatenate([points_camera * scale, normals_camera], axis=1))
+        pose_scaled = camera2world.copy()
+        pose_scaled[:3, 3] *= scale
+        np.savetxt(pose, pose_scaled)
+        proc = run("detect", cloud, "--camera-pose", pose, "--units", units, "-o", out, "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        poses[units] = np.array([g["pose"] for g in json.loads(out.read_text())["grasps"]])
+    assert len(poses["m"]) > 0 and poses["m"].shape == poses["mm"].shape
+    np.testing.assert_allclose(poses["mm"], poses["m"], atol=1e-6)
+
+
+@pytest.mark.parametrize("per_object", [True, False])
+def test_top_keeps_per_object_from_the_config_file(box_file, tmp_path, per_object):
+    import json
+
+    config = tmp_path / "c.toml"
+    config.write_text(f"[ranking]\nper_object = {str(per_object).lower()}\ntop_k = 7\n")
+    out = tmp_path / "g.json"
+    proc = run("detect", box_file, "--config", config, "--top", 3, "-o", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    ranking = json.loads(out.read_text())["meta"]["config"]["ranking"]
+    assert ranking["per_object"] is per_object and ranking["top_k"] == 3
+
+
+@pytest.fixture
+def modules(tmp_path, monkeypatch):
+    """Importable modules: one whose own dependency is absent, two with bugs in their imports."""
+    (tmp_path / "ng_needs_absent.py").write_text("import ng_absent_package\n")
+    (tmp_path / "ng_bad_name.py").write_text("from os import no_such_name\n")
+    (tmp_path / "ng_bad_internal.py").write_text("import normalgrasp.no_such_module\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+
+def test_require_names_pip_only_when_the_optional_package_itself_is_missing(modules):
+    from normalgrasp.errors import MissingExtraError, require
+
+    for module in ("ng_absent_package", "ng_absent_package.sub"):
+        with pytest.raises(MissingExtraError, match="pip install 'normalgrasp\\[viz\\]'"):
+            require(module, "viz")
+    for module in ("ng_needs_absent", "ng_bad_name", "ng_bad_internal"):
+        with pytest.raises(ImportError) as caught:
+            require(module, "viz")
+        assert not isinstance(caught.value, MissingExtraError), module
+
+
+def test_subcommand_reports_a_missing_package_but_raises_a_bug(modules):
+    import argparse
+
+    from normalgrasp.cli import _add_plugin
+    from normalgrasp.errors import MissingExtraError
+
+    def run_plugin(module):
+        parser = argparse.ArgumentParser()
+        _add_plugin(parser.add_subparsers(), "x", module, "sim", "a plugin")
+        args = parser.parse_args(["x"])
+        return args.run(args)
+
+    with pytest.raises(MissingExtraError, match="ng_absent_package.*normalgrasp\\[sim\\]"):
+        run_plugin("ng_needs_absent")
+    for module in ("ng_bad_name", "ng_bad_internal"):
+        with pytest.raises(ImportError) as caught:
+            run_plugin(module)
+        assert not isinstance(caught.value, MissingExtraError), module
+
+
+@pytest.mark.parametrize("config,words", [
+    ('seed = "abc"\n', ("seed", "integer")),
+    ("seed = -1\n", ("seed", ">= 0")),
+    ('[preprocess]\nroi_min = "a"\nroi_max = [1, 1, 1]\n', ("[preprocess] roi_min", "list of numbers")),
+    ("[preprocess]\nroi_min = [0, 0]\nroi_max = [1, 1]\n", ("roi_min", "three")),
+    ('[preprocess]\ntable = "no"\n', ("table", "true or false")),
+    ('[collision]\napproach_axis = "down"\n', ("approach_axis", "list of numbers")),
+    ("[sampling]\nsamples = 100.5\n", ("samples", "integer")),
+    ("[ranking]\ntop_k = 2.5\n", ("[ranking] top_k must be an integer", "2.5")),
+    ('[ranking]\ntop_k = "5"\n', ("top_k", "integer")),
+    ("[ranking]\nper_object = 1\n", ("per_object", "true or false")),
+    ("[ranking]\nmin_score = nan\n", ("min_score", "number")),
+    ("ranking = 3\n", ("ranking", "table")),
+    ("[ranking]\ntop_kk = 3\n", ("unknown key 'top_kk'",)),
+    ("[gripper]\n" + THESIS_GRIPPER.replace("[0.21, 0.04, 0.08]", '"big"'), ("[gripper] palm_size", "list of numbers")),
+    ("[gripper]\n" + THESIS_GRIPPER.replace("0.0175", "true"), ("[gripper] pad_width", "number")),
+    (b"[ranking]\ntop_k = 3  # \xff\n", ("c.toml", "UTF-8")),
+])
+def test_config_values_of_the_wrong_type_are_refused_by_key(box_file, tmp_path, config, words):
+    from normalgrasp.errors import ConfigError
+
+    path = tmp_path / "c.toml"
+    path.write_bytes(config if isinstance(config, bytes) else config.encode())
+    out = tmp_path / "g.json"
+    proc = run("detect", box_file, "--config", path, "-o", out)
+    check_fails(proc, out, *words)
+    assert proc.returncode == ConfigError.exit_code
+
+
+@pytest.mark.parametrize("gripper,words", [
+    (THESIS_GRIPPER.replace("[0.21, 0.04, 0.08]", '"big"'), ("palm_size", "list of numbers")),
+    (THESIS_GRIPPER.replace('"mine"', "3"), ("name", "string")),
+    (THESIS_GRIPPER.encode() + b"# \xe9\n", ("g.toml", "UTF-8")),
+    (None, ("seed", ">= 0")),  # --seed -1
+])
+def test_gripper_values_of_the_wrong_type_and_a_negative_seed_flag(box_file, tmp_path, gripper, words):
+    from normalgrasp.errors import ConfigError
+
+    path = tmp_path / "g.toml"
+    out = tmp_path / "g.json"
+    if gripper is None:
+        proc = run("detect", box_file, "--seed", -1, "-o", out)
+    else:
+        path.write_bytes(gripper if isinstance(gripper, bytes) else gripper.encode())
+        proc = run("detect", box_file, "--gripper", path, "-o", out)
+    check_fails(proc, out, *words)
+    assert proc.returncode == ConfigError.exit_code
+
+
+def test_demo_refuses_a_negative_seed(tmp_path):
+    out = tmp_path / "demo"
+    check_fails(run("demo", "--seed", -1, "-o", out), out, "--seed", ">= 0")
+
+
+def test_config_fields_are_checked_by_their_annotation():
+    import json
+
+    from normalgrasp.config import DetectorConfig
+    from normalgrasp.errors import ConfigError
+
+    config = DetectorConfig(seed=np.int64(4)).replace(
+        ranking={"top_k": np.int64(3), "min_score": 0}, collision={"approach_axis": [0, 0, -1]})
+    assert config.ranking.top_k == 3 and isinstance(config.ranking.min_score, float)
+    assert config.collision.approach_axis == (0.0, 0.0, -1.0) and config.seed == 4
+    json.dumps(config.to_dict())
+    assert DetectorConfig().replace(sampling={"samples": None}).sampling.samples is None
+    for stage, values in [("ranking", {"top_k": True}), ("ranking", {"per_object": 0}), ("sampling", {"widths": [0.05, "a"]}),
+                          ("normals", {"orientation": 1}), ("ranking", 3)]:
+        with pytest.raises(ConfigError, match=f"config \\[{stage}\\]"):
+            DetectorConfig().replace(**{stage: values})
+
+
+def _depth_dict(path, **values):
+    """A depth frame as 6-DOF GraspNet stores it (a pickled dict in .npy) or as an .npz."""
+    values = {"depth": np.full((48, 64), 0.8, dtype=np.float32), **values}
+    if path.suffix == ".npz":
+        np.savez(path, **values)
+    else:
+        payload = np.empty((), dtype=object)
+        payload[()] = values
+        np.save(path, payload, allow_pickle=True)
+    return path
+
+
+@pytest.mark.parametrize("name", ["frame.npz", "frame.npy"])
+def test_depth_dict_with_string_intrinsics(tmp_path, name):
+    from normalgrasp.errors import InputError
+
+    frame = _depth_dict(tmp_path / name, intrinsics_matrix="fx=50 fy=50")
+    out = tmp_path / "g.json"
+    proc = run("detect", frame, "-o", out)
+    check_fails(proc, out, "intrinsics", "numbers")
+    assert proc.returncode == InputError.exit_code
+    pose = tmp_path / "pose.txt"
+    np.savetxt(pose, np.eye(4))
+    fused = tmp_path / "fused.ply"
+    check_fails(run("fuse", frame, "--poses", pose, "-o", fused), fused, "intrinsics", "numbers")
+
+
+def test_npy_of_strings(tmp_path):
+    from normalgrasp.errors import InputError
+
+    path = tmp_path / "words.npy"
+    np.save(path, np.array([["a", "b", "c"], ["d", "e", "f"]]))
+    out = tmp_path / "g.json"
+    proc = run("detect", path, "-o", out)
+    check_fails(proc, out, "words.npy", "numbers")
+    assert proc.returncode == InputError.exit_code
+    points = tmp_path / "points.npz"
+    np.savez(points, points=np.array(["1 2 3"]))
+    check_fails(run("detect", points, "-o", out), out, "points", "numbers")
+
+
+@pytest.mark.parametrize("content", ['{"camera2world": "identity"}', '"identity"', '{"camera2world": [[1, 0], [0]]}'])
+def test_camera_pose_json_that_holds_no_numbers(box_file, tmp_path, content):
+    from normalgrasp.errors import InputError
+
+    pose = tmp_path / "pose.json"
+    pose.write_text(content)
+    out = tmp_path / "g.json"
+    proc = run("detect", box_file, "--camera-pose", pose, "-o", out)
+    check_fails(proc, out, "pose.json", "numbers")
+    assert proc.returncode == InputError.exit_code
+
+
+@pytest.mark.parametrize("extra", [(), ("--format", "graspnet")])
+def test_output_naming_the_input_is_refused_and_the_input_kept(box_file, tmp_path, extra):
+    from normalgrasp.errors import InputError
+
+    before = box_file.read_bytes()
+    for output in (box_file, f"./{box_file.name}"):  # the same file, spelled another way
+        proc = run("detect", box_file, "-o", output, *extra, cwd=tmp_path)
+        assert proc.returncode == InputError.exit_code
+        assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
+        assert box_file.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [box_file.name]
+    pose = tmp_path / "pose.txt"
+    np.savetxt(pose, np.eye(4))
+    proc = run("detect", box_file, "--camera-pose", pose, "-o", tmp_path / "g.json", "--html", pose)
+    assert proc.returncode == InputError.exit_code and "pose.txt" in proc.stderr
+    assert np.allclose(np.loadtxt(pose), np.eye(4)) and not (tmp_path / "g.json").exists()
+
+
+@pytest.mark.parametrize("name,extra", [("g.json", ("--format", "graspnet")), ("g.npy", ()), ("g.npy", ("--format", "json"))])
+def test_output_suffix_must_match_the_format(box_file, tmp_path, name, extra):
+    out = tmp_path / name
+    proc = run("detect", box_file, "-o", out, *extra)
+    check_fails(proc, out, name, "--format")
+    assert proc.returncode == 2
+
+
+def test_graspnet_format_writes_grasps_npy_by_default(box_file, tmp_path):
+    assert run("detect", box_file, "--format", "graspnet", "--quiet", cwd=tmp_path).returncode == 0
+    assert np.load(tmp_path / "grasps.npy").shape[1] == 17 and not (tmp_path / "grasps.json").exists()
+
+
+def test_output_that_is_a_directory_or_in_no_writable_folder(box_file, tmp_path):
+    from normalgrasp.errors import InputError
+    from normalgrasp.io import write_atomic
+
+    folder = tmp_path / "out"
+    folder.mkdir()
+    a_file = tmp_path / "afile"
+    a_file.write_text("keep\n")
+    out = tmp_path / "g.json"
+    for args, words in [(("-o", folder), ("out'", "directory")), (("-o", a_file / "g.json"), ("afile", "not a folder")),
+                        (("-o", out, "--png", folder), ("out'", "directory"))]:
+        proc = run("detect", box_file, *args)
+        check_fails(proc, out, *words)
+        assert proc.returncode == InputError.exit_code
+    assert list(folder.iterdir()) == [] and a_file.read_text() == "keep\n"
+    with pytest.raises(InputError, match="directory"):
+        write_atomic(folder, lambda f: f.write(b"x"))
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() == 0,
+                    reason="root writes into read-only folders")
+def test_output_in_a_read_only_folder(box_file, tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    out = folder / "g.json"
+    try:
+        proc = run("detect", box_file, "-o", out)
+        check_fails(proc, out, "ro", "not writable")
+        assert proc.returncode == 2 and list(folder.iterdir()) == []
+    finally:
+        folder.chmod(0o700)

@@ -15,6 +15,7 @@ from pathlib import Path
 from .errors import NormalGraspError
 
 EXIT_NO_GRASP = 5
+SUFFIXES = {"json": ".json", "graspnet": ".npy"}  # what each --format writes
 
 
 class Progress:
@@ -39,7 +40,7 @@ def _add_detect(sub):
     p = sub.add_parser("detect", help="detect grasps on a point cloud or depth image",
                        description="Detect ranked parallel-jaw grasps on INPUT and write them to a file.")
     p.add_argument("input", help="cloud file: .ply .pcd .xyz .txt .npy .npz, or a depth .png/.npy with --intrinsics")
-    p.add_argument("-o", "--output", default="grasps.json", help="output file (default: grasps.json)")
+    p.add_argument("-o", "--output", default=None, help="output file (default: grasps.json, grasps.npy with --format graspnet)")
     p.add_argument("--format", choices=("json", "graspnet"), default="json",
                    help="json (normalgrasp schema) or graspnet (GraspNet-1Billion GraspGroup .npy)")
     p.add_argument("--gripper", default=None, help="preset (thesis, short, franka, robotiq-2f85) or a TOML file; default thesis")
@@ -48,7 +49,7 @@ def _add_detect(sub):
     p.add_argument("--camera-pose", default=None, help="4x4 camera2world transform (.npy, .json or text)")
     p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"), default=None,
                    help="pinhole intrinsics in pixels, for depth images")
-    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates (default m)")
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates and of the camera pose's translation (default m)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--samples", type=int, default=None, help="number of sampled surface points, by farthest-point sampling (default: one every 2 mm of the objects, [sampling] spacing)")
     p.add_argument("--approach-cone", type=float, nargs=4, metavar=("AX", "AY", "AZ", "DEG"), default=None,
@@ -64,14 +65,24 @@ def _add_detect(sub):
 
 def run_detect(args) -> int:
     from .config import load_config
-    from .io import load_camera_pose, load_cloud, write_graspnet, write_json
+    from .errors import InputError
+    from .io import check_output, load_camera_pose, load_cloud, write_graspnet, write_json
     from .pipeline import detect
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
-    overrides = {}
-    if args.top is not None or args.per_object:
-        overrides["ranking"] = {**({"top_k": args.top} if args.top is not None else {}), "per_object": args.per_object}
+    output = args.output or f"grasps{SUFFIXES[args.format]}"
+    suffix = Path(output).suffix.lower()
+    if suffix and suffix != SUFFIXES[args.format]:
+        raise InputError(f"output '{output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
+                         f"(formats: {', '.join(f'{k} {v}' for k, v in SUFFIXES.items())})")
+    for path in (output, args.html, args.png):
+        if path is not None:
+            check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
+    overrides = {}  # only the flags given: the rest stays as --config has it
+    ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
+    if ranking:
+        overrides["ranking"] = ranking
     if args.samples is not None:
         overrides["sampling"] = {"samples": args.samples}
     if args.approach_cone is not None:
@@ -93,9 +104,9 @@ def run_detect(args) -> int:
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
     progress.close()
     if args.format == "graspnet":
-        write_graspnet(result, args.output)
+        write_graspnet(result, output)
     else:
-        write_json(result, args.output)
+        write_json(result, output)
     if args.html or args.png:
         from .viz import render
 
@@ -104,7 +115,7 @@ def run_detect(args) -> int:
         print(json.dumps(result.to_dict(), indent=1))
     elif not args.quiet:
         print(result.table())
-        print(f"{len(result)} grasps in {result.seconds:.2f} s -> {args.output}")
+        print(f"{len(result)} grasps in {result.seconds:.2f} s -> {output}")
     if not len(result):
         print(f"normalgrasp: no grasp found: {result.reason}", file=sys.stderr)
         return EXIT_NO_GRASP
@@ -126,6 +137,8 @@ def run_demo(args) -> int:
     from .io import write_atomic
     from .scenes import tabletop
 
+    if args.seed < 0:
+        raise _usage(f"--seed must be an integer >= 0, got {args.seed}")
     out = Path(args.output)
     points_camera, camera2world = tabletop(seed=args.seed)
     cloud_path, pose_path = out / "tabletop.npy", out / "camera2world.txt"
@@ -144,7 +157,11 @@ def _viz_outputs(out: Path) -> list:
         import matplotlib  # noqa: F401
 
         import normalgrasp.viz  # noqa: F401
-    except ImportError:
+    except ImportError as exc:
+        from .errors import missing_package
+
+        if missing_package(exc) is None:
+            raise
         return []
     return ["--html", str(out / "view.html"), "--png", str(out / "view.png")]
 
@@ -166,8 +183,9 @@ def run_fuse(args) -> int:
     import numpy as np
 
     from .fusion import Frame, fuse
-    from .io import load_camera_pose, read_depth, write_atomic
+    from .io import check_output, load_camera_pose, read_depth, write_atomic
 
+    check_output(args.output, args.frames + args.poses)
     if len(args.poses) != len(args.frames):
         raise _usage(f"--poses needs one pose per frame: {len(args.frames)} frames, {len(args.poses)} poses")
     if not args.voxel > 0:
@@ -199,19 +217,23 @@ def _add_plugin(sub, name: str, module: str, extra: str, help_text: str):
     p = sub.add_parser(name, help=help_text, description=help_text)
     try:
         mod = importlib.import_module(module)
-    except ImportError as exc:
-        missing = str(exc)
+    except ImportError as exc:  # reported when the subcommand runs, so the others still work
         p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(run=lambda args: _missing(name, extra, missing))
+        p.set_defaults(run=lambda args, error=exc: _plugin_failed(name, extra, error))
         return
     mod.add_arguments(p)
     p.set_defaults(run=mod.run)
 
 
-def _missing(name: str, extra: str, why: str) -> int:
-    from .errors import MissingExtraError
+def _plugin_failed(name: str, extra: str, error: ImportError) -> int:
+    """A missing package of the extra is named with its pip command; any other ImportError is a
+    bug and is raised as it is."""
+    from .errors import MissingExtraError, missing_package
 
-    raise MissingExtraError(f"'normalgrasp {name}' needs optional packages ({why}): pip install 'normalgrasp[{extra}]'")
+    package = missing_package(error)
+    if package is None:
+        raise error
+    raise MissingExtraError(f"'normalgrasp {name}' needs the optional package '{package}': pip install 'normalgrasp[{extra}]'")
 
 
 def _usage(message: str) -> NormalGraspError:

@@ -113,7 +113,7 @@ class GripperGeometry:
 def load_gripper(spec: "str | Path | GripperGeometry | None" = None) -> GripperGeometry:
     """A gripper from a preset name (``thesis``, ``short``, ``franka``, ``robotiq-2f85``) or a TOML file.
 
-    The TOML file holds the fields of :class:`GripperGeometry` at top level (metres).
+    The TOML file holds every field of :class:`GripperGeometry` at top level (metres).
     """
     if spec is None:
         spec = "thesis"
@@ -126,17 +126,27 @@ def load_gripper(spec: "str | Path | GripperGeometry | None" = None) -> GripperG
     path = Path(spec)
     if not path.is_file():
         raise ConfigError(f"gripper '{spec}' is neither a preset ({', '.join(PRESETS)}) nor a readable TOML file")
-    return gripper_from_toml(path.read_text(), str(path))
+    from .config import read_toml_text
+
+    return gripper_from_toml(read_toml_text(path), str(path))
 
 
 def gripper_from_toml(text: str, source: str) -> GripperGeometry:
-    """Parse a gripper TOML text; unknown or missing fields are refused by name."""
+    """Parse a gripper TOML text (the fields at top level or in a ``[gripper]`` table)."""
     from .config import parse_toml
 
     data = parse_toml(text, source)
-    data = data.get("gripper", data)
-    known = {f.name for f in dataclasses.fields(GripperGeometry)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ConfigError(f"{source}: unknown gripper field '{unknown[0]}' (known: {', '.join(sorted(known))})")
-    return GripperGeometry(**data)
+    return gripper_from_dict(data.get("gripper", data), f"gripper '{source}'")
+
+
+def gripper_from_dict(data: dict, where: str) -> GripperGeometry:
+    """A gripper from every field of :class:`GripperGeometry`; unknown or missing fields and
+    values of the wrong type are refused by name (in a message starting with ``where``), so no
+    field silently takes the thesis gripper's value."""
+    from .config import checked
+
+    values = checked(GripperGeometry, data, where)
+    missing = [f.name for f in dataclasses.fields(GripperGeometry) if f.name not in values]
+    if missing:
+        raise ConfigError(f"{where}: fields missing: {', '.join(missing)} (a gripper gives every field)")
+    return GripperGeometry(**values)

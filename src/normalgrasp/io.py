@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .frames import check_transform, transform_points, rotate_vectors
+from .frames import as_floats, check_transform, transform_points, rotate_vectors
 
 UNITS = {"m": 1.0, "mm": 0.001}
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".pts", ".txt", ".npy", ".npz", ".png")
@@ -52,23 +52,24 @@ class Cloud:
 def make_cloud(points, normals=None, colors=None, camera2world=None, units: str = "m", source="<array>",
                viewpoint_world=None) -> Cloud:
     """Validate arrays given in the camera frame (or world frame if ``camera2world`` is None)
-    and return a :class:`Cloud` in the world frame. Rows with NaN or inf are dropped.
+    and return a :class:`Cloud` in the world frame, metres. Rows with NaN or inf are dropped.
 
     ``viewpoint_world (3,)`` overrides the camera position (default: the camera2world origin),
-    for clouds already in the world frame."""
+    for clouds already in the world frame. ``units`` applies to every length given: the points,
+    the translation of ``camera2world`` and ``viewpoint_world``."""
     if units not in UNITS:
         raise InputError(f"units must be one of {sorted(UNITS)}, got {units!r}")
-    points = np.asarray(points, dtype=float)
+    points = as_floats(points, f"{source}: points")
     if points.ndim != 2 or points.shape[1] not in (3, 6):
         raise InputError(f"{source}: points must have shape (n, 3) or (n, 6), got {points.shape}")
     if points.shape[1] == 6:
         points, normals = points[:, :3], points[:, 3:]
     if normals is not None:
-        normals = np.asarray(normals, dtype=float)
+        normals = as_floats(normals, f"{source}: normals")
         if normals.shape != points.shape:
             raise InputError(f"{source}: normals shape {normals.shape} does not match points {points.shape}")
     if colors is not None:
-        colors = np.asarray(colors, dtype=float)
+        colors = as_floats(colors, f"{source}: colors")
         if colors.shape != points.shape:
             colors = None
     finite = np.all(np.isfinite(points), axis=1)
@@ -84,7 +85,10 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
         normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
     if colors is not None:
         colors = colors[finite]
-    camera2world = np.eye(4) if camera2world is None else check_transform(camera2world, "camera2world")
+    camera2world = np.eye(4) if camera2world is None else check_transform(camera2world, "camera2world").copy()
+    camera2world[:3, 3] *= UNITS[units]  # the pose's translation is in the cloud's units
+    if viewpoint_world is not None:
+        viewpoint_world = np.asarray(viewpoint_world, float) * UNITS[units]
     if not np.allclose(camera2world, np.eye(4)):
         points = transform_points(camera2world, points)
         if normals is not None:
@@ -93,7 +97,7 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
         points_world=np.ascontiguousarray(points),
         normals_world=None if normals is None else np.ascontiguousarray(normals),
         colors=colors,
-        camera_position_world=camera2world[:3, 3].copy() if viewpoint_world is None else np.asarray(viewpoint_world, float),
+        camera_position_world=camera2world[:3, 3].copy() if viewpoint_world is None else viewpoint_world,
         camera2world=camera2world,
         source=source,
     )
@@ -106,7 +110,7 @@ def points_from_depth(depth_m: np.ndarray, intrinsics) -> np.ndarray:
     Camera frame: x right, y down, z forward (OpenCV).
     """
     fx, fy, cx, cy = intrinsics_tuple(intrinsics)
-    depth_m = np.asarray(depth_m, dtype=float)
+    depth_m = as_floats(depth_m, "a depth image")
     if depth_m.ndim != 2:
         raise InputError(f"a depth image must be 2-D (h, w), got shape {depth_m.shape}")
     v, u = np.nonzero(np.isfinite(depth_m) & (depth_m > 0))
@@ -117,7 +121,7 @@ def points_from_depth(depth_m: np.ndarray, intrinsics) -> np.ndarray:
 def intrinsics_tuple(intrinsics) -> tuple:
     if intrinsics is None:
         raise InputError("a depth image needs camera intrinsics: pass --intrinsics FX FY CX CY (pixels)")
-    K = np.asarray(intrinsics, dtype=float)
+    K = as_floats(intrinsics, "intrinsics")
     if K.shape == (3, 3):
         K = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
     if K.shape != (4,) or not np.all(np.isfinite(K)) or K[0] <= 0 or K[1] <= 0:
@@ -137,8 +141,8 @@ def read_depth(path, intrinsics=None):
     if isinstance(data, dict):
         if "depth" not in data:
             raise InputError(f"depth frame '{path}' holds keys {sorted(data)}; expected 'depth'")
-        return np.asarray(data["depth"], float), intrinsics_tuple(_dict_intrinsics(data, intrinsics))
-    data = np.asarray(data, dtype=float)
+        return as_floats(data["depth"], f"depth frame '{path}': depth"), intrinsics_tuple(_dict_intrinsics(data, intrinsics))
+    data = as_floats(data, f"depth frame '{path}'")
     if data.ndim != 2 or min(data.shape) < 2:
         raise InputError(f"depth frame '{path}': expected a 2-D depth image, got an array of shape {data.shape}")
     return data, intrinsics_tuple(intrinsics)
@@ -305,21 +309,40 @@ def _read_numpy(path: Path, intrinsics):
         if "depth" in data:
             return points_from_depth(data["depth"], _dict_intrinsics(data, intrinsics)), None
         if "points" in data:
-            return np.asarray(data["points"], dtype=float), data.get("normals")
+            return as_floats(data["points"], f"input '{path}': points"), data.get("normals")
         raise InputError(f"input '{path}' holds keys {sorted(data)}; expected 'points' or 'depth' (+ intrinsics)")
-    data = np.asarray(data)
+    data = as_floats(data, f"input '{path}'")
     if data.ndim == 2 and data.shape[1] in (3, 6):
-        return data.astype(float), None
+        return data, None
     if data.ndim == 2:
         return points_from_depth(data, intrinsics), None
     raise InputError(f"input '{path}': array of shape {data.shape} is neither points (n x 3 / n x 6) nor a depth image")
 
 
+def check_output(path, inputs=()) -> Path:
+    """``path`` as a Path, or an InputError naming it, before anything is written, when it is one
+    of the files ``inputs``, a directory, or in a folder that cannot be written."""
+    path = Path(path)
+    if any(Path(i).is_file() and path.resolve() == Path(i).resolve() for i in inputs if i is not None):
+        raise InputError(f"output '{path}' is an input file: it would be overwritten; give another output path")
+    if path.is_dir():
+        raise InputError(f"output '{path}' is a directory; give a file name")
+    folder = next(p for p in path.absolute().parents if p.exists())  # the one that holds, or will hold, path
+    if not folder.is_dir():
+        raise InputError(f"cannot write '{path}': '{folder}' is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write '{path}': the folder '{folder}' is not writable")
+    return path
+
+
 def write_atomic(path, write) -> None:
     """Call ``write(file)`` on a temporary file beside ``path`` and rename it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    path = check_output(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as exc:
+        raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
