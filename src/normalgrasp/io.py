@@ -4,6 +4,10 @@ Readers give a :class:`Cloud` in the world frame: the camera frame unless a
 ``camera2world`` transform (the hand-eye calibration) is given. The camera position is
 kept, because normals are oriented towards it.
 
+Files are untrusted: :mod:`normalgrasp.untrusted` checks every header against the file (and
+parses PCD itself) before a reader trusts it, and refuses a file larger than its limits
+(``MAX_POINTS``, ``MAX_BYTES``), so a malformed file ends in one InputError line.
+
 Writers are atomic: they write a temporary file beside the target and rename it, so a
 failed run never leaves a partly written output.
 """
@@ -19,11 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from . import untrusted
 from .errors import InputError
 from .frames import as_floats, check_transform, transform_points, rotate_vectors
 
 UNITS = {"m": 1.0, "mm": 0.001}
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".pts", ".txt", ".npy", ".npz", ".png")
+MAX_POSE_BYTES = 2**20  # a camera-pose file larger than this is not a 4x4 matrix
 
 
 @dataclass(frozen=True)
@@ -153,16 +159,22 @@ def load_camera_pose(path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"camera pose file '{path}' not found")
+    if path.stat().st_size > MAX_POSE_BYTES:
+        raise InputError(f"camera pose file '{path}' is larger than {MAX_POSE_BYTES // 1024} KiB: not a 4x4 matrix")
+    if path.suffix == ".npy":
+        T = _load_numpy(path, "camera pose file")
+        if T is None or isinstance(T, dict):
+            raise InputError(f"camera pose file '{path}' holds a pickled object, not a 4x4 matrix of numbers")
+        return check_transform(T, f"camera pose in '{path}'")
     try:
-        if path.suffix == ".npy":
-            T = np.load(path, allow_pickle=False)
-        elif path.suffix == ".json":
-            data = json.loads(path.read_text())
+        if path.suffix == ".json":
+            data = json.loads(path.read_bytes().decode())
             T = data.get("camera2world", data) if isinstance(data, dict) else data
         else:
-            T = np.loadtxt(path)
-    except (ValueError, OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"camera pose file '{path}' is not readable as a 4x4 matrix ({exc})") from None
+            T = np.loadtxt(path, ndmin=2)
+    except (ValueError, OSError, RecursionError) as exc:  # ValueError: also bad JSON, bad UTF-8
+        detail = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
+        raise InputError(f"camera pose file '{path}' is not readable as a 4x4 matrix ({detail})") from None
     return check_transform(T, f"camera pose in '{path}'")
 
 
@@ -182,17 +194,20 @@ def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cl
         raise InputError(f"input '{path}': unknown format '{suffix}' (known: {' '.join(CLOUD_SUFFIXES)})")
     source = str(path)
     normals = colors = None
-    if suffix in (".ply", ".pcd"):
-        points, normals, colors = _read_open3d(path)
+    if suffix == ".pcd":
+        points, normals, colors = untrusted.read_pcd(path)
+    elif suffix == ".ply":
+        points, normals, colors = _read_ply(path)
     elif suffix in (".xyz", ".xyzn", ".pts", ".txt"):
         import warnings
 
+        untrusted.check_size(path, 0, path.stat().st_size)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # an empty file warns; it is reported below
                 data = np.loadtxt(path, ndmin=2, comments="#")
-        except ValueError as exc:
-            raise InputError(f"input '{path}' is not a table of numbers ({str(exc).splitlines()[0]})") from None
+        except ValueError as exc:  # also bytes that are not UTF-8
+            raise InputError(f"input '{path}' is not a table of numbers ({str(exc).splitlines()[0][:100]})") from None
         if data.size == 0:
             raise InputError(f"input '{path}': the cloud is empty")
         if data.shape[1] < 3:
@@ -206,16 +221,20 @@ def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cl
     return make_cloud(points, normals, colors, camera2world, units if suffix != ".png" else "m", source)
 
 
-def _read_open3d(path: Path):
+def _read_ply(path: Path):
+    """Points, normals and colors of a PLY file whose header :func:`untrusted.check_ply` has
+    checked against the file, read by Open3D."""
     import open3d as o3d
 
+    n = untrusted.check_ply(path)
     try:
-        pcd = o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
+        pcd = o3d.io.read_point_cloud(str(path), format="ply", remove_nan_points=False, remove_infinite_points=False)
     except (RuntimeError, UnicodeDecodeError) as exc:
         raise InputError(f"input '{path}' could not be read ({exc})") from None
     points = np.asarray(pcd.points)
-    if len(points) == 0:
-        raise InputError(f"input '{path}' could not be read or holds no points (truncated or not a {path.suffix[1:].upper()} file?)")
+    if len(points) != n:
+        raise InputError(f"input '{path}' could not be read: its PLY header says {n} vertices, {len(points)} were "
+                         f"read (corrupt data?)")
     normals = np.asarray(pcd.normals) if pcd.has_normals() else None
     colors = np.asarray(pcd.colors) if pcd.has_colors() else None
     return points, normals, colors
@@ -224,9 +243,11 @@ def _read_open3d(path: Path):
 def _read_png_depth(path: Path) -> np.ndarray:
     import open3d as o3d
 
+    shape = untrusted.check_png_depth(path)
     image = np.asarray(o3d.io.read_image(str(path)))
-    if image.ndim != 2 or image.dtype != np.uint16:
-        raise InputError(f"input '{path}': a depth PNG must be single-channel 16-bit (millimetres), got {image.dtype} {image.shape}")
+    if image.shape != shape or image.dtype != np.uint16:
+        raise InputError(f"input '{path}' could not be decoded as the {shape[1]} x {shape[0]} 16-bit image its "
+                         f"header announces (truncated or corrupt PNG)")
     return image.astype(float) * 0.001
 
 
@@ -236,15 +257,15 @@ def _load_numpy(path: Path, what: str):
     NumPy's own loader runs arbitrary code from a pickled (object) array when asked to unpickle
     it, so object arrays go through :class:`_ArraysOnly` instead, which builds nothing but
     arrays, dtypes and Python's plain containers."""
-    try:
+    if path.suffix.lower() == ".npz":
+        return untrusted.load_npz(path, what)
+    with path.open("rb") as fh:
+        data = untrusted.load_npy(path, fh, path.stat().st_size, what)
+    if data is None:  # an object array: pickled
         try:
-            data = np.load(path, allow_pickle=False)
-        except ValueError:  # an object array: pickled
             data = _load_object_npy(path)
-    except (OSError, ValueError, EOFError) as exc:
-        raise InputError(f"{what} '{path}' is not a readable NumPy file ({exc})") from None
-    if isinstance(data, np.lib.npyio.NpzFile):
-        return {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError) as exc:
+            raise InputError(f"{what} '{path}' is not a readable NumPy file ({str(exc).splitlines()[0][:100]})") from None
     if data.dtype == object and data.shape == ():
         return data.item()
     return data
@@ -267,8 +288,8 @@ def _load_object_npy(path: Path) -> np.ndarray:
             raise ValueError("not a pickled object array")
         try:
             data = _ArraysOnly(fh, encoding="latin1").load()
-        except (pickle.UnpicklingError, AttributeError, ImportError, IndexError, KeyError, TypeError) as exc:
-            raise ValueError(f"its pickled content is refused: {exc}") from None
+        except Exception as exc:  # any failure on an untrusted pickle: refused, named
+            raise ValueError(f"its pickled content is refused: {str(exc)[:100] or type(exc).__name__}") from None
     if not isinstance(data, np.ndarray):
         raise ValueError("its pickled content is not an array")
     return data
