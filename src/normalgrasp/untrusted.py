@@ -3,9 +3,9 @@
 A malformed file ends in one :class:`~normalgrasp.errors.InputError` line, never in a traceback, a
 hang, a made-up point or a crash inside a C++ reader:
 
-* PCD (ascii, binary, binary_compressed) is parsed here, in numpy: no C++ reader sees it. It is
-  also faster than Open3D's reader on the real captures (``benchmarks/fuzz.py`` has the figures in
-  its commit).
+* PCD (ascii, binary, binary_compressed) is parsed here, in numpy: no C++ reader sees it. It
+  gives Open3D's points and colours, faster (0.019 s vs 0.036 s on PCL's 307k-point
+  binary_compressed table scene, 0.030 s vs 0.053 s on GPD's 104k-point ascii table_mug).
 * PLY and PNG headers are checked here (element counts against the file size or its line count;
   the image size) before Open3D reads the data.
 * NPY and NPZ headers are read here, and an array is refused before it is read when it is larger
@@ -79,6 +79,7 @@ def read_pcd(path) -> tuple:
     """Points ``(n, 3)``, normals ``(n, 3)`` or None and colors ``(n, 3)`` in [0, 1] or None, from a
     PCD file (ascii, binary or binary_compressed; organized clouds keep their NaN rows)."""
     path = Path(path)
+    check_size(path, 0, path.stat().st_size)
     data = path.read_bytes()
     lines, start = _text_header(path, data, b"DATA", "PCD")
     header = {}
