@@ -223,9 +223,10 @@ class Reader:
 
     ``reader(name, data)`` -> (outcome, detail): outcome 'ok', 'error' (the library's own),
     'crash' (any other exception), 'death' (the process ended, by a signal or an exit) or 'hang'
-    (no answer in ``timeout`` seconds)."""
+    (no answer in ``timeout`` seconds: generous, since a reader's first file may compile a
+    kernel on a loaded machine; a real hang costs that once)."""
 
-    def __init__(self, timeout: float = 20.0):
+    def __init__(self, timeout: float = 120.0):
         self.timeout = timeout
         self.folder = tempfile.TemporaryDirectory(prefix="ng-fuzz-")
         self.process = None

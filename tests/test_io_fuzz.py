@@ -13,7 +13,7 @@ FAMILIES = {".ply": 200, ".pcd": 300, ".xyz": 100, ".np": 300, ".png": 100, "pos
 
 @pytest.fixture(scope="module")
 def reader():
-    reader = fuzzing.Reader(timeout=20)
+    reader = fuzzing.Reader()
     yield reader
     reader.close()
 

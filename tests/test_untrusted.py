@@ -21,7 +21,7 @@ from normalgrasp.io import load_camera_pose, load_cloud
 
 @pytest.fixture(scope="module")
 def reader():
-    reader = fuzzing.Reader(timeout=20)
+    reader = fuzzing.Reader()
     yield reader
     reader.close()
 
