@@ -384,9 +384,6 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
             seen = np.flatnonzero((why == 0) & ~cands.completed[idx])
             hidden = occluded_fraction(poses[seen], cands.widths[idx[seen]], g, free_space, p.contact_tolerance)
             why[seen[hidden > p.max_occluded]] = 3
-        if check_palm:
-            ok = np.flatnonzero(why == 0)
-            why[ok[palm_occluded(poses[ok], g, free_space, p) > p.palm_max_occluded]] = 6
         if reachable is not None and (why == 0).any():
             ok = np.flatnonzero(why == 0)
             mask = np.asarray(reachable(poses[ok]), dtype=bool)
@@ -396,6 +393,9 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         ok = np.flatnonzero(why == 0)
         counts = count_points_in_hand(points_world, grid, poses[ok], centres[ok], halves[ok], p.max_points, points_in_cells)
         why[ok[counts > p.max_points]] = 5
+        if check_palm:  # last: the costliest test, on the candidates every other one let through
+            ok = np.flatnonzero(why == 0)
+            why[ok[palm_occluded(poses[ok], g, free_space, p) > p.palm_max_occluded]] = 6
         verdict[idx] = why
         return why == 0, poses
 
