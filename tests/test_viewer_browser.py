@@ -130,4 +130,4 @@ def test_viewer_shows_rejected_candidates_on_request(browser, page):
     wait_for(browser, lambda s: s["frames"] > frames)
     assert browser.execute_script("return window.normalgraspViewer.rejectedDrawn") > 0
     reasons = {e.get_attribute("data-reason") for e in browser.find_elements(By.CSS_SELECTOR, "li.ng-reject")}
-    assert reasons <= {"below table plane", "hand hits points"} and reasons
+    assert reasons <= {"below table plane", "hand hits points", "palm in occluded space"} and reasons
