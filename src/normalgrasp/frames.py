@@ -126,3 +126,14 @@ def graspnet_rotation_from_gripper(R_gripper2world: np.ndarray) -> np.ndarray:
     """
     R = np.asarray(R_gripper2world)
     return R[..., [2, 0, 1]]
+
+
+def rotation_matrices(rotvecs: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(k, 3, 3)`` of rotation vectors ``(k, 3)`` (Rodrigues)."""
+    angle = np.linalg.norm(rotvecs, axis=1)
+    axis = rotvecs / np.where(angle > 0, angle, 1.0)[:, None]
+    K = np.zeros((len(rotvecs), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    K -= K.transpose(0, 2, 1)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * K + (1 - c) * (K @ K)

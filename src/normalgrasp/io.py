@@ -259,13 +259,11 @@ def _load_numpy(path: Path, what: str):
     arrays, dtypes and Python's plain containers."""
     if path.suffix.lower() == ".npz":
         return untrusted.load_npz(path, what)
+    size = path.stat().st_size
     with path.open("rb") as fh:
-        data = untrusted.load_npy(path, fh, path.stat().st_size, what)
-    if data is None:  # an object array: pickled
-        try:
-            data = _load_object_npy(path)
-        except (OSError, ValueError, EOFError) as exc:
-            raise InputError(f"{what} '{path}' is not a readable NumPy file ({str(exc).splitlines()[0][:100]})") from None
+        data = untrusted.load_npy(path, fh, size, what)
+        if data is None:  # an object array: its pickle follows the header just read
+            data = _unpickle_arrays(path, fh, size, what)
     if data.dtype == object and data.shape == ():
         return data.item()
     return data
@@ -274,24 +272,19 @@ def _load_numpy(path: Path, what: str):
 MAX_PICKLED_BYTES = 512 * 2**20  # an object .npy larger than this is refused before it is read
 
 
-def _load_object_npy(path: Path) -> np.ndarray:
-    """The object array of a ``.npy`` file, unpickled by :class:`_ArraysOnly`."""
-    from numpy.lib import format as npy_format
+def _unpickle_arrays(path: Path, fh, size: int, what: str) -> np.ndarray:
+    """The pickled object array that follows the NPY header in ``fh``, built by :class:`_ArraysOnly`."""
+    def refused(why):
+        return InputError(f"{what} '{path}' is not a readable NumPy file ({why})")
 
-    if path.stat().st_size > MAX_PICKLED_BYTES:
-        raise ValueError(f"an object array larger than {MAX_PICKLED_BYTES // 2**20} MiB")
-    with path.open("rb") as fh:
-        version = npy_format.read_magic(fh)
-        header = npy_format.read_array_header_1_0 if version == (1, 0) else npy_format.read_array_header_2_0
-        _, _, dtype = header(fh)
-        if not dtype.hasobject:
-            raise ValueError("not a pickled object array")
-        try:
-            data = _ArraysOnly(fh, encoding="latin1").load()
-        except Exception as exc:  # any failure on an untrusted pickle: refused, named
-            raise ValueError(f"its pickled content is refused: {str(exc)[:100] or type(exc).__name__}") from None
+    if size > MAX_PICKLED_BYTES:
+        raise refused(f"an object array larger than {MAX_PICKLED_BYTES // 2**20} MiB")
+    try:
+        data = _ArraysOnly(fh, encoding="latin1").load()
+    except Exception as exc:  # any failure on an untrusted pickle: refused, named
+        raise refused(f"its pickled content is refused: {str(exc)[:100] or type(exc).__name__}") from None
     if not isinstance(data, np.ndarray):
-        raise ValueError("its pickled content is not an array")
+        raise refused("its pickled content is not an array")
     return data
 
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from .collision import above_plane, count_points_in_hand, open_hand_boxes
 from .contacts import UNKNOWN_SIMILARITY, max_contact_width
+from .frames import rotation_matrices
 
 
 @dataclass(frozen=True)
@@ -73,20 +74,9 @@ def perturbations(params: RobustnessParams, seed: int) -> np.ndarray:
     shift = rng.uniform(-1.0, 1.0, (k, 3)) * params.translation
     turn = rng.uniform(-1.0, 1.0, (k, 3)) * params.rotation
     out = np.repeat(np.eye(4)[None], k, axis=0)
-    out[:, :3, :3] = _rotations(turn)
+    out[:, :3, :3] = rotation_matrices(turn)
     out[:, :3, 3] = shift
     return out
-
-
-def _rotations(rotvecs: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(k, 3, 3)`` of rotation vectors ``(k, 3)`` (Rodrigues)."""
-    angle = np.linalg.norm(rotvecs, axis=1)
-    axis = rotvecs / np.where(angle > 0, angle, 1.0)[:, None]
-    K = np.zeros((len(rotvecs), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
-    K -= K.transpose(0, 2, 1)
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * K + (1 - c) * (K @ K)
 
 
 def evaluate(points_world, normals_world, virtual, object_ids, grid, grasps2world, openings, targets, gripper,

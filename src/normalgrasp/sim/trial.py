@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import DetectorConfig
+from ..frames import rotation_matrices
 from .params import SimParams
 from .planners import Plan, plan
 from .scene import TABLE_HALF, ObjectAsset, Scene, centre_world, random_placement, seen_surface
@@ -200,12 +201,8 @@ def execution_errors(seed, params: SimParams, attempts: int) -> list:
 def with_error(gripper2world: np.ndarray, translation: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
     """``gripper2world`` moved by ``translation`` (world frame, m) and turned by ``rotvec`` (world
     frame, rad) about its own origin."""
-    angle = float(np.linalg.norm(rotvec))
     out = gripper2world.copy()
-    if angle > 0:
-        k = np.asarray(rotvec) / angle
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        out[:3, :3] = (np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K) @ gripper2world[:3, :3]
+    out[:3, :3] = rotation_matrices(np.asarray(rotvec, dtype=float)[None])[0] @ gripper2world[:3, :3]
     out[:3, 3] = gripper2world[:3, 3] + translation
     return out
 
