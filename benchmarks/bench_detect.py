@@ -26,6 +26,7 @@ import numpy as np
 from normalgrasp import detect, load_cloud, reference, scenes
 from normalgrasp.config import DetectorConfig
 from normalgrasp.contacts import close_fingers
+from normalgrasp.errors import optional
 from normalgrasp.io import make_cloud
 from normalgrasp.normals import estimate_normals
 from normalgrasp.preprocess import preprocess
@@ -204,24 +205,23 @@ def scaling(points_camera, camera2world, config, tmp, png):
         res = time_file(p, 2, config, camera2world=T)
         rows["points"].append((len(pts), res["seconds"]["total"]))
         print(f"  points {len(pts):>8}: {res['seconds']['total']:.3f} s ({res['samples']} samples)")
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
-        for a, key, label in ((ax[0], "samples", "samples (a 1280 x 960 view)"), (ax[1], "points", "cloud points (default samples)")):
-            xs, ys = zip(*rows[key])
-            a.plot(xs, ys, "o-")
-            a.set_xlabel(label)
-            a.set_ylabel("seconds, load to top-10")
-            a.grid(True, alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(png, dpi=110)
-        print(f"  plot -> {png}")
-    except ImportError:
+    matplotlib = optional("matplotlib")  # only a missing matplotlib skips the plot; a broken one is raised
+    if matplotlib is None:
         print("  (matplotlib missing: no plot; pip install 'normalgrasp[viz]')")
+        return rows
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
+    for a, key, label in ((ax[0], "samples", "samples (a 1280 x 960 view)"), (ax[1], "points", "cloud points (default samples)")):
+        xs, ys = zip(*rows[key])
+        a.plot(xs, ys, "o-")
+        a.set_xlabel(label)
+        a.set_ylabel("seconds, load to top-10")
+        a.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    print(f"  plot -> {png}")
     return rows
 
 

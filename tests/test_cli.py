@@ -265,6 +265,42 @@ def test_subcommand_reports_a_missing_package_but_raises_a_bug(modules):
         assert not isinstance(caught.value, MissingExtraError), module
 
 
+class _Importing:
+    """A meta-path finder: importing ``name`` raises ``error`` (as a broken install does)."""
+
+    def __init__(self, name, error):
+        self.name, self.error = name, error
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname == self.name:
+            raise self.error
+        return None
+
+
+@pytest.mark.parametrize("error,skipped", [(ModuleNotFoundError("No module named 'matplotlib'", name="matplotlib"), True),
+                                           (ImportError("bug"), False)])
+def test_optional_images_are_skipped_only_when_matplotlib_is_missing(monkeypatch, tmp_path, error, skipped):
+    pytest.importorskip("mujoco", reason="the sim extra is not installed")
+    import sys
+
+    from normalgrasp.errors import MissingExtraError
+    from normalgrasp.sim.benchmark import trial_images
+    from normalgrasp.sim.clutter import first_view_image
+
+    for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setattr(sys, "meta_path", [_Importing("matplotlib", error), *sys.meta_path])
+    calls = (lambda: trial_images([], [], 0, "partial", None, None, None, tmp_path),
+             lambda: first_view_image([], [], 0, "normalgrasp", None, None, None, None, tmp_path))
+    for call in calls:
+        if skipped:
+            assert call() == []
+        else:  # a broken install is raised as it is, never reported as a package to pip install
+            with pytest.raises(ImportError, match="bug") as caught:
+                call()
+            assert not isinstance(caught.value, MissingExtraError)
+
+
 @pytest.mark.parametrize("config,words", [
     ('seed = "abc"\n', ("seed", "integer")),
     ("seed = -1\n", ("seed", ">= 0")),

@@ -153,15 +153,9 @@ def run_demo(args) -> int:
 
 
 def _viz_outputs(out: Path) -> list:
-    try:
-        import matplotlib  # noqa: F401
+    from .errors import optional
 
-        import normalgrasp.viz  # noqa: F401
-    except ImportError as exc:
-        from .errors import missing_package
-
-        if missing_package(exc) is None:
-            raise
+    if optional("matplotlib") is None:
         return []
     return ["--html", str(out / "view.html"), "--png", str(out / "view.png")]
 

@@ -35,9 +35,9 @@ def missing_package(exc: ImportError) -> "str | None":
     return name.split(".")[0]
 
 
-def require(module: str, extra: str):
-    """Import an optional module, or raise MissingExtraError naming the pip command when that
-    module itself is not installed; any other ImportError (one raised inside it) propagates."""
+def optional(module: str):
+    """Import an optional module, or None when that module itself is not installed; any other
+    ImportError (one raised inside it: a bug or a broken install) propagates."""
     import importlib
 
     try:
@@ -45,7 +45,16 @@ def require(module: str, extra: str):
     except ImportError as exc:
         if missing_package(exc) != module.split(".")[0]:
             raise
+        return None
+
+
+def require(module: str, extra: str):
+    """Import an optional module, or raise MissingExtraError naming the pip command when that
+    module itself is not installed; any other ImportError (one raised inside it) propagates."""
+    found = optional(module)
+    if found is None:
         raise MissingExtraError(
             f"this feature needs the optional package '{module.split('.')[0]}': "
             f"pip install 'normalgrasp[{extra}]'"
-        ) from exc
+        )
+    return found

@@ -26,7 +26,7 @@ import numpy as np
 
 from .. import __version__, pipeline
 from ..config import DetectorConfig
-from ..errors import ConfigError
+from ..errors import ConfigError, optional
 from .params import SimParams
 from .planners import PLANNERS, warm_up
 from .scene import list_objects, load_object, read_masses, random_placement
@@ -120,9 +120,7 @@ TRIAL_IMAGES = 2  # successful and failed trials drawn in the report, each
 def trial_images(records, assets, seed, mode, config, params, sensor, out: Path) -> list:
     """PNGs of the first few successful and failed trials that executed a grasp: the sensed
     cloud and the detector's grasps, the executed (top) one first. Returns ``(path, caption)``."""
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
+    if optional("matplotlib") is None:  # only a missing matplotlib skips the images; a broken one is raised
         return []
     from .trial import place_and_sense
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from .. import __version__
 from ..config import DetectorConfig
-from ..errors import ConfigError
+from ..errors import ConfigError, optional
 from ..frames import transform_points
 from .benchmark import (_plain, _run_forked, _write, cloud_png, contact_rule_sentence, detector_fingerprint, load_assets,
                         parameter_markdown, run_setup)
@@ -264,9 +264,7 @@ def run_clutter(objects_dir, scenes: int = 10, seed: int = 0, out_dir="results_c
 def first_view_image(records, assets, seed, planner, config, params, sensor, clutter, out: Path) -> list:
     """The PNG of scene 0's first view (the cloud and the detector's grasps) when the detector
     planned there and matplotlib is installed; ``[(path relative to out, caption)]`` or ``[]``."""
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
+    if optional("matplotlib") is None:  # only a missing matplotlib skips the images; a broken one is raised
         return []
     first = records[0]["attempts"][:1]
     if planner != "normalgrasp" or not first or first[0]["target"] is None:
