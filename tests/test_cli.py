@@ -489,3 +489,51 @@ def test_output_in_a_read_only_folder(box_file, tmp_path):
         assert proc.returncode == 2 and list(folder.iterdir()) == []
     finally:
         folder.chmod(0o700)
+
+
+def _strict_json(text):
+    import json
+
+    def refuse(name):
+        raise AssertionError(f"{name} in the JSON output")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_contacts_the_reference_twin_cannot_find_are_the_kernels_not_nan(box_file, tmp_path, monkeypatch, capsys):
+    import normalgrasp.pipeline
+    from normalgrasp.cli import main
+
+    empty = np.zeros(0, np.int64)
+    monkeypatch.setattr(normalgrasp.pipeline, "close_one", lambda *args: (1, 0.0, 0.0, empty, empty))
+    out = tmp_path / "g.json"
+    assert main(["detect", str(box_file), "-o", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err and "internal" in captured.err and captured.err.count("\n") == 1
+    for text in (out.read_text(), captured.out):
+        data = _strict_json(text)
+        assert len(data["grasps"]) == 10 and data["meta"]["warnings"]
+        for g in data["grasps"]:  # the kernel's contacts: on the closing axis, a width apart about the centre
+            left, right = np.array(g["contacts"])
+            assert np.allclose(right - left, g["width"] * np.array(g["closing"]), atol=1e-6)
+            assert np.allclose(0.5 * (left + right), g["position"], atol=1e-6)
+            assert g["contact_areas"] == [None, None]
+
+
+def test_a_result_json_cannot_hold_is_one_line_and_nothing_written(box_file, tmp_path, monkeypatch, capsys):
+    import normalgrasp.pipeline
+    from normalgrasp.cli import main
+
+    detect = normalgrasp.pipeline.detect
+
+    def broken(*args, **kwargs):
+        result = detect(*args, **kwargs)
+        result.contacts_world[0, 0, 0] = np.nan
+        return result
+
+    monkeypatch.setattr(normalgrasp.pipeline, "detect", broken)
+    out = tmp_path / "g.json"
+    assert main(["detect", str(box_file), "-o", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error" in err and "Traceback" not in err
+    assert not out.exists()

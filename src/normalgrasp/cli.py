@@ -7,7 +7,6 @@ Every error a user can cause ends in one line on stderr and a non-zero exit code
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -66,7 +65,7 @@ def _add_detect(sub):
 def run_detect(args) -> int:
     from .config import load_config
     from .errors import InputError
-    from .io import check_output, load_camera_pose, load_cloud, write_graspnet, write_json
+    from .io import check_output, json_text, load_camera_pose, load_cloud, write_graspnet, write_json
     from .pipeline import detect
 
     if args.top is not None and args.top < 1:
@@ -103,6 +102,8 @@ def run_detect(args) -> int:
     result = detect(cloud, config=config, progress=progress)
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
     progress.close()
+    for warning in result.warnings:  # even with --quiet: wrong input never passes silently
+        print(f"normalgrasp: warning: {warning}", file=sys.stderr)
     if args.format == "graspnet":
         write_graspnet(result, output)
     else:
@@ -112,7 +113,7 @@ def run_detect(args) -> int:
 
         render(result, cloud, html=args.html, png=args.png)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=1))
+        print(json_text(result), end="")
     elif not args.quiet:
         print(result.table())
         print(f"{len(result)} grasps in {result.seconds:.2f} s -> {output}")
@@ -242,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="normalgrasp", description="Analytical 6-DOF grasp detection from point clouds.")
     parser.add_argument("--version", action="version", version=f"normalgrasp {__version__}")
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    common.add_argument("--quiet", action="store_true", help="print nothing but errors and warnings")
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: argparse.ArgumentParser(parents=[common], **kw))
     _add_detect(sub)

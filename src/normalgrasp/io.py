@@ -370,9 +370,21 @@ def write_atomic(path, write) -> None:
         raise
 
 
+def json_text(result) -> str:
+    """``result.to_dict()`` as JSON text (schema ``normalgrasp.grasps/1``). A NaN or inf is not
+    JSON: it is refused as the internal error it would be, in one line, before anything is written."""
+    from .errors import NormalGraspError
+
+    try:
+        return json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n"
+    except ValueError as exc:
+        raise NormalGraspError(f"internal error: the result holds a value JSON cannot hold ({exc}); "
+                               "nothing was written; please report it with the input") from None
+
+
 def write_json(result, path) -> None:
-    """Write ``result.to_dict()`` as JSON (schema ``normalgrasp.grasps/1``)."""
-    text = json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n"
+    """Write ``result.to_dict()`` as JSON (:func:`json_text`)."""
+    text = json_text(result)
     write_atomic(path, lambda f: f.write(text.encode()))
 
 

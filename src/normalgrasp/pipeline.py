@@ -62,6 +62,7 @@ class GraspResult:
         antipodal within the pads' friction cone (NaN without the robustness stage)
     contact_areas : (k, 2) m^2, each pad's face covered by its contact points (:mod:`normalgrasp.holding`)
     gravity_levers : (k,) m, gravity's lever arm about the grasp axis from the object's centroid
+    warnings : one line each: what the input got wrong and the detector corrected or could not check
     """
 
     grasps2world: np.ndarray
@@ -83,6 +84,7 @@ class GraspResult:
     friction_cone: "np.ndarray | None" = None
     contact_areas: "np.ndarray | None" = None
     gravity_levers: "np.ndarray | None" = None
+    warnings: list = field(default_factory=list)
 
     def __post_init__(self):
         k = len(self.scores)
@@ -174,6 +176,7 @@ class GraspResult:
                 "config": self.config.to_dict(),
                 "table_plane": self.plane,
                 "camera_position": None if self.camera_position_world is None else _fl(self.camera_position_world),
+                "warnings": list(self.warnings),
                 "stages": stages,
                 "seconds_total": _f(self.seconds) if timing else None,
             },
@@ -288,11 +291,12 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     rep.stage("load", len(cloud), len(cloud))
     rng = np.random.default_rng(config.seed)
     g = config.gripper
+    notes = []  # the result's warnings
 
     def empty(reason: str, scene_plane=None) -> GraspResult:
         z = np.zeros((0,))
         return GraspResult(np.zeros((0, 4, 4)), z, z, z, np.zeros((0, 2, 3)), np.zeros(0, np.int64), reason,
-                           rep.stages, config, cloud.source, scene_plane, cloud.camera_position_world)
+                           rep.stages, config, cloud.source, scene_plane, cloud.camera_position_world, warnings=notes)
 
     scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess, config.seed)
     plane = scene.plane.to_list() if scene.plane is not None else None
@@ -468,18 +472,29 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     contacts_world = np.zeros((len(kept), 2, 3))
     areas, levers = np.zeros((len(kept), 2)), np.zeros(len(kept))
     centroids = {int(t): points_world[point_objects == t].mean(axis=0) for t in np.unique(targets) if t >= 0}
+    disagree = []
     for r in range(len(kept)):
         T = kept_poses[r]
         _, _, _, left, right = close_one(points_world, starts[r], T[:3, 0], T[:3, 1], T[:3, 2],
                                          widths[best.width_index[r]], g, config.contacts)
-        contacts_world[r] = [points_world[left].mean(axis=0), points_world[right].mean(axis=0)]
-        areas[r] = [contact_area((points_world[side] - T[:3, 3]) @ T[:3, 1:3]) for side in (left, right)]
+        for pad, side, sign in ((0, left, -1.0), (1, right, 1.0)):
+            if len(side):
+                contacts_world[r, pad] = points_world[side].mean(axis=0)
+                areas[r, pad] = contact_area((points_world[side] - T[:3, 3]) @ T[:3, 1:3])
+            else:  # the plain-numpy twin disagrees with the kernel: the kernel's contact, on the closing axis
+                contacts_world[r, pad] = T[:3, 3] + sign * 0.5 * best.widths[r] * T[:3, 0]
+                areas[r, pad] = np.nan
+                disagree.append(r + 1)
         levers[r] = gravity_lever(T, contacts_world[r], centroids.get(int(targets[r]), T[:3, 3]), up)
+    if disagree:
+        ranks = sorted(set(disagree))
+        notes.append(f"internal: the reference closing found no contact under a pad of grasp(s) {ranks} that the "
+                     "kernel closed on; their contacts are the kernel's, on the closing axis (please report it)")
     return GraspResult(kept_poses, best.widths, best.openings, best.scores, contacts_world,
                        np.maximum(targets, 0), None, rep.stages, config,
                        cloud.source, plane, cloud.camera_position_world, result_rejected,
                        robustness=robust, robust_scores=robust_scores, guessed_contacts=best.completed,
-                       friction_cone=cone, contact_areas=areas, gravity_levers=levers)
+                       friction_cone=cone, contact_areas=areas, gravity_levers=levers, warnings=notes)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
