@@ -370,3 +370,20 @@ def test_voxel_index_numbers_voxels_as_a_sort_of_their_keys_does():
         inverse, count = voxel_index(points, size)
         keys, expected = np.unique(voxel_keys(points, size), return_inverse=True)
         assert count == len(keys) and np.array_equal(inverse, expected.ravel())
+
+
+def test_the_scale_check_runs_on_the_region_of_interest_not_on_what_it_crops_away():
+    from normalgrasp.errors import InputError
+
+    points, normals = scenes.box_on_table(spacing=0.003)
+    g = np.arange(-1.0, 1.0, 0.02)
+    wall = np.stack(np.meshgrid(g, g + 1.0), axis=-1).reshape(-1, 2)  # 10,000 points 6 m behind the table
+    wall = np.column_stack([np.full(len(wall), -6.0), wall])
+    cluttered = np.concatenate([points, wall]), np.concatenate([normals, np.tile([1.0, 0.0, 0.0], (len(wall), 1))])
+    with pytest.raises(InputError, match="spans 6 m"):  # without a region of interest the wall is part of the input
+        detect(*cluttered, viewpoint_world=VIEW)
+    config = DetectorConfig().replace(preprocess={"roi_min": (-0.3, -0.3, -0.1), "roi_max": (0.3, 0.3, 0.4)})
+    result = detect(*cluttered, config, viewpoint_world=VIEW)
+    alone = detect(points, normals, config, viewpoint_world=VIEW)
+    assert len(result) == len(alone) == 10
+    assert np.allclose(result.grasps2world, alone.grasps2world)

@@ -26,7 +26,7 @@ from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .holding import contact_area, gravity_lever
 from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals
-from .preprocess import preprocess
+from .preprocess import preprocess, roi_index
 from .ranking import alike, band, duplicates_of, select, select_per_object, separations, spread
 from .robustness import evaluate as evaluate_robustness
 from .sampling import candidate_frames, depth_variants, desired_normals, level, level_duplicates
@@ -287,7 +287,7 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     config = config or DetectorConfig()
     rep = _Report(progress)
     cloud = as_cloud(points, normals, units, camera2world, viewpoint_world)
-    check_scale(cloud.points_world, cloud.source)
+    check_scale(cloud.points_world[roi_index(cloud.points_world, config.preprocess)], cloud.source)  # what is detected on
     rep.stage("load", len(cloud), len(cloud))
     rng = np.random.default_rng(config.seed)
     g = config.gripper

@@ -128,14 +128,9 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
     object is returned with an empty ``object_mask``; the pipeline reports it as "no grasp".
     """
     counts = {"in": len(points_world)}
-    index = np.arange(len(points_world))
+    index = roi_index(points_world, params)
     if params.roi_min is not None:
-        lo, hi = np.asarray(params.roi_min, float), np.asarray(params.roi_max, float)
-        inside = np.all((points_world >= lo) & (points_world <= hi), axis=1)
-        index = index[inside]
         counts["after_roi_crop"] = len(index)
-        if len(index) == 0:
-            raise InputError("no point lies inside the region of interest box (check roi_min / roi_max and the frame)")
     points = points_world[index]
 
     plane = None
@@ -195,6 +190,18 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
     counts["out"] = int(object_mask.sum())
     return Scene(points, object_mask, object_ids, plane, roi_min, roi_max, index, table_points, counts,
                  neighbours, neighbour_distances)
+
+
+def roi_index(points_world: np.ndarray, params: PreprocessParams) -> np.ndarray:
+    """Rows of ``points_world (n, 3)`` inside the region of interest box (all rows without one);
+    an InputError when none is."""
+    if params.roi_min is None:
+        return np.arange(len(points_world))
+    lo, hi = np.asarray(params.roi_min, float), np.asarray(params.roi_max, float)
+    index = np.flatnonzero(np.all((points_world >= lo) & (points_world <= hi), axis=1))
+    if len(index) == 0:
+        raise InputError("no point lies inside the region of interest box (check roi_min / roi_max and the frame)")
+    return index
 
 
 def statistical_inliers(distances: np.ndarray, std_ratio: float) -> np.ndarray:
