@@ -387,3 +387,19 @@ def test_the_scale_check_runs_on_the_region_of_interest_not_on_what_it_crops_awa
     alone = detect(points, normals, config, viewpoint_world=VIEW)
     assert len(result) == len(alone) == 10
     assert np.allclose(result.grasps2world, alone.grasps2world)
+
+
+def test_a_cluster_preprocessing_rejects_is_an_obstacle_never_a_grasped_object():
+    boxes = [scenes.box_surface((0.05, 0.07, 0.12), 0.002, centre=(x, 0.0, 0.0)) for x in (-0.13, 0.13)]
+    slab = scenes.box_surface((0.04, 0.06, 0.03), 0.002, centre=(0.0, 0.0, 0.06), bottom=True)  # floats 6 cm up
+    table = scenes.plane_surface(0.6, 0.004)
+    free = (np.abs(np.abs(table[0][:, 0]) - 0.13) > 0.03) | (np.abs(table[0][:, 1]) > 0.04)
+    points = np.concatenate([boxes[0][0], boxes[1][0], slab[0], table[0][free]])
+    normals = np.concatenate([boxes[0][1], boxes[1][1], slab[1], table[1][free]])
+    config = DetectorConfig().replace(ranking={"top_k": 5, "per_object": True})
+    result = detect(points, normals, config, viewpoint_world=[0.0, 0.5, 0.6])
+    assert result.report[1]["objects"] == 2  # the slab is in the boxes' bounding box, but no object: it floats
+    centres = result.grasps2world[:, :3, 3]
+    assert len(result) == 10 and sorted(result.object_ids) == [0] * 5 + [1] * 5
+    assert np.all(np.abs(np.abs(centres[:, 0]) - 0.13) < 0.03)  # on a box, none on the slab between them
+    assert np.all(np.sign(centres[:, 0]) == np.where(result.object_ids == 0, -1, 1))

@@ -96,8 +96,9 @@ class Scene:
     """What later stages need from a pre-processed cloud.
 
     points_world : (m, 3) every point kept above the table (objects and background), metres
-    object_mask : (m,) bool, True for points of the objects in R_m (where candidates are sampled)
-    object_ids : (m,) int, the object cluster of each point (-1 outside R_m)
+    object_mask : (m,) bool, True for the points of an object (where candidates are sampled); the
+        others (a rejected cluster, the background) are obstacles only
+    object_ids : (m,) int, the object cluster of each point (-1 for none)
     plane : the table plane, or None when ``table=False``
     roi_min, roi_max : (3,) corners of R_m's bounding box in the world frame
     kept_index : (m,) int, row of each kept point in the input cloud
@@ -180,11 +181,9 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
     object_mask = object_ids >= 0
     counts["objects"] = int(object_ids.max() + 1) if object_mask.any() else 0
     counts["object_points"] = int(object_mask.sum())
-    if object_mask.any():
+    if object_mask.any():  # R_m's box; only the objects' own points are sampled, the rest stay obstacles
         roi_min = points[object_mask].min(axis=0) - params.roi_margin
         roi_max = points[object_mask].max(axis=0) + params.roi_margin
-        # R_m is the objects' bounding box: points inside it are sampled, not the far background
-        object_mask = np.all((points >= roi_min) & (points <= roi_max), axis=1)
     else:
         roi_min = roi_max = np.zeros(3)
     counts["out"] = int(object_mask.sum())
