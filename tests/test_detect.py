@@ -403,3 +403,37 @@ def test_a_cluster_preprocessing_rejects_is_an_obstacle_never_a_grasped_object()
     assert len(result) == 10 and sorted(result.object_ids) == [0] * 5 + [1] * 5
     assert np.all(np.abs(np.abs(centres[:, 0]) - 0.13) < 0.03)  # on a box, none on the slab between them
     assert np.all(np.sign(centres[:, 0]) == np.where(result.object_ids == 0, -1, 1))
+
+
+def _single_view_box(yaw=0.4):
+    import open3d as o3d
+
+    from normalgrasp.frames import transform_points
+
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at([0.5, 0.1, 0.6], [0.0, 0.0, 0.05])
+    points = scenes.render_depth([scenes.box_mesh((0.05, 0.07, 0.10), yaw=yaw), table], camera2world, width=320,
+                                 height=240, fx=262.5, fy=262.5, noise_at_1m=0.001, rng=0)
+    return points, camera2world, transform_points(camera2world, points)
+
+
+def test_input_normals_that_point_inwards_are_flipped_and_the_result_says_so():
+    from normalgrasp.normals import NormalParams, estimate_normals
+
+    _, camera2world, points_world = _single_view_box()
+    normals = estimate_normals(points_world, camera2world[:3, 3], NormalParams())  # towards the camera: outward
+    given = detect(points_world, normals, viewpoint_world=camera2world[:3, 3])
+    inward = detect(points_world, -normals, viewpoint_world=camera2world[:3, 3])
+    assert len(given) == 10 and not given.warnings
+    assert len(inward) == 10 and np.array_equal(inward.grasps2world, given.grasps2world)
+    assert len(inward.warnings) == 1 and "point into the objects" in inward.warnings[0]
+    assert inward.report[2]["source"] == "input, flipped"
+
+
+def test_inward_normals_of_a_complete_cloud_are_flipped_too():
+    points, normals = scenes.box_on_table()
+    config = DetectorConfig().replace(normals={"orientation": "outward"})
+    given = detect(points, normals, config, viewpoint_world=VIEW)
+    inward = detect(points, -normals, config, viewpoint_world=VIEW)
+    assert len(given) == 10 and not given.warnings
+    assert np.array_equal(inward.grasps2world, given.grasps2world) and "centroid" in inward.warnings[0]

@@ -3,7 +3,9 @@
 The plane through each point's ``max_nn`` nearest neighbours within ``radius`` (the thesis's
 12 and 0.1 m, as Open3D's hybrid search), reusing the neighbour lists of the outlier removal.
 A single-view cloud's normals point towards the camera; a complete (reconstructed or fused)
-cloud's normals are oriented consistently and then outward.
+cloud's normals are oriented consistently and then outward. Normals that come with the cloud
+are used as given, unless most of them point into the objects: those are flipped, and the
+result says so (:func:`orient_input`).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 ORIENTATIONS = ("camera", "outward")
+INWARD_SHARE = 0.75  # input normals point into the objects when more than this share of theirs do
 
 
 @dataclass(frozen=True)
@@ -84,3 +87,30 @@ def orient_outward(points_world: np.ndarray, normals: np.ndarray, k: int = 12) -
     if np.sum(outward > 0) < np.sum(outward < 0):
         normals = -normals
     return normals
+
+
+def orient_input(points_world: np.ndarray, normals_world: np.ndarray, camera_position_world: np.ndarray,
+                 object_ids: np.ndarray, params: NormalParams) -> tuple:
+    """Input normals ``(n, 3)`` of ``points_world (n, 3)`` as given, or all flipped when more than
+    :data:`INWARD_SHARE` of the objects' normals (``object_ids >= 0``) point into them: away from
+    the camera for a single view (whose every seen surface faces it), towards their object's
+    centroid for a complete cloud (``params.orientation == 'outward'``).
+
+    Returns ``(normals_world, warning)``: warning is None, or one line saying they were flipped.
+    """
+    on = object_ids >= 0
+    if not on.any():
+        return normals_world, None
+    if params.orientation == "camera":
+        outward = camera_position_world - points_world[on]
+        against = f"away from the viewpoint ({', '.join(f'{v:.3g}' for v in camera_position_world)})"
+    else:
+        ids = object_ids[on]
+        centroids = np.stack([np.bincount(ids, weights=points_world[on, c]) for c in range(3)], axis=1)
+        outward = points_world[on] - centroids[ids] / np.bincount(ids)[:, None]
+        against = "towards their object's centroid"
+    share = float(np.mean(np.einsum("ij,ij->i", normals_world[on], outward) < 0))
+    if share <= INWARD_SHARE:
+        return normals_world, None
+    return -normals_world, (f"{100 * share:.0f}% of the input normals point into the objects ({against}): "
+                            "they were flipped; give outward normals, or set [normals] use_input = false")

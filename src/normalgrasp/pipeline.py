@@ -25,7 +25,7 @@ from .errors import InputError
 from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .holding import contact_area, gravity_lever
 from .io import Cloud, load_cloud, make_cloud
-from .normals import estimate_normals
+from .normals import estimate_normals, orient_input
 from .preprocess import preprocess, roi_index
 from .ranking import alike, band, duplicates_of, select, select_per_object, separations, spread
 from .robustness import evaluate as evaluate_robustness
@@ -306,9 +306,12 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         return empty(f"preprocess: no object found {where}", plane)
 
     points_world = np.ascontiguousarray(scene.points_world)
-    if cloud.normals_world is not None and config.normals.use_input:
-        normals_world = cloud.normals_world[scene.kept_index]  # used as given: their orientation is the user's
-        normals_source = "input"
+    if cloud.normals_world is not None and config.normals.use_input:  # as given, unless they point inwards
+        normals_world, flipped = orient_input(points_world, cloud.normals_world[scene.kept_index],
+                                              cloud.camera_position_world, scene.object_ids, config.normals)
+        normals_source = "input" if flipped is None else "input, flipped"
+        if flipped:
+            notes.append(flipped)
     else:
         normals_world = estimate_normals(points_world, cloud.camera_position_world, config.normals,
                                          scene.neighbours, scene.neighbour_distances)
