@@ -537,3 +537,51 @@ def test_a_result_json_cannot_hold_is_one_line_and_nothing_written(box_file, tmp
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "internal error" in err and "Traceback" not in err
     assert not out.exists()
+
+
+@pytest.fixture
+def world_view(tmp_path):
+    """A single view of a box on a table by a camera at (0.5, 0, 0.6): the camera-frame cloud with
+    its pose, and the same points in the world frame (the table top at z = 0)."""
+    import open3d as o3d
+
+    from normalgrasp.frames import transform_points
+
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at([0.5, 0.0, 0.6], [0.0, 0.0, 0.05])
+    points_camera = scenes.render_depth([scenes.box_mesh((0.05, 0.07, 0.10), yaw=0.3), table], camera2world,
+                                        width=320, height=240, fx=262.5, fy=262.5, noise_at_1m=0.001, rng=0)
+    paths = {"camera": tmp_path / "camera.npy", "pose": tmp_path / "camera2world.txt", "world": tmp_path / "world.npy"}
+    np.save(paths["camera"], points_camera)
+    np.savetxt(paths["pose"], camera2world)
+    np.save(paths["world"], transform_points(camera2world, points_camera))
+    return paths
+
+
+def test_a_world_frame_view_without_viewpoint_is_refused_and_with_it_gives_the_camera_frame_grasps(world_view, tmp_path):
+    import json
+
+    out = tmp_path / "g.json"
+    proc = run("detect", world_view["world"], "-o", out)  # seen from the origin, in the table plane
+    check_fails(proc, out, "--viewpoint", "--camera-pose")
+    assert proc.returncode == 2
+    seen = tmp_path / "camera.json"
+    assert run("detect", world_view["camera"], "--camera-pose", world_view["pose"], "-o", seen, "--quiet").returncode == 0
+    proc = run("detect", world_view["world"], "--viewpoint", 0.5, 0, 0.6, "-o", out, "--quiet")
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
+    a, b = (json.loads(p.read_text()) for p in (seen, out))
+    assert len(a["grasps"]) == len(b["grasps"]) == 10
+    assert np.allclose([g["pose"] for g in a["grasps"]], [g["pose"] for g in b["grasps"]], atol=1e-8)
+    assert b["meta"]["camera_position"] == [0.5, 0.0, 0.6]
+
+
+@pytest.mark.parametrize("args,code,words", [
+    (("--viewpoint", 0.5, 0, "nan"), 2, ("viewpoint", "finite")),
+    (("--viewpoint", 0.5, 0, 0.6, "--camera-pose", "POSE"), 3, ("--camera-pose", "--viewpoint", "not both")),
+])
+def test_bad_viewpoints(world_view, tmp_path, args, code, words):
+    out = tmp_path / "g.json"
+    args = [world_view["pose"] if a == "POSE" else a for a in args]
+    proc = run("detect", world_view["world"], *args, "-o", out)
+    check_fails(proc, out, *words)
+    assert proc.returncode == code

@@ -437,3 +437,24 @@ def test_inward_normals_of_a_complete_cloud_are_flipped_too():
     inward = detect(points, -normals, config, viewpoint_world=VIEW)
     assert len(given) == 10 and not given.warnings
     assert np.array_equal(inward.grasps2world, given.grasps2world) and "centroid" in inward.warnings[0]
+
+
+@pytest.mark.parametrize("origin,words", [
+    ((0.0, 0.0, 0.0), ("behind the viewpoint",)),  # the world origin on the table, under the box
+    ((-0.6, 0.0, 0.0), ("lies in the table plane",)),  # on the table's plane, off its edge (a robot's base)
+    ((0.0, 0.0, -0.75), ("far side of the table plane",)),  # on the floor under the table
+])
+def test_a_world_frame_view_seen_from_where_no_camera_was_is_refused(origin, words):
+    from normalgrasp.errors import InputError
+
+    points_camera, camera2world, points_world = _single_view_box()
+    seen = detect(points_camera, camera2world=camera2world)
+    world2frame = points_world - np.asarray(origin)  # the same view, in a frame with its origin at ``origin``
+    with pytest.raises(InputError, match="--viewpoint X Y Z") as refused:
+        detect(world2frame)
+    assert all(w in str(refused.value) for w in words), refused.value
+    again = detect(world2frame, viewpoint_world=camera2world[:3, 3] - origin)
+    assert len(seen) == len(again) == 10
+    assert np.allclose(again.grasps2world[:, :3, 3] + origin, seen.grasps2world[:, :3, 3], atol=1e-9)
+    assert np.allclose(again.grasps2world[:, :3, :3], seen.grasps2world[:, :3, :3], atol=1e-9)
+

@@ -64,3 +64,4 @@ def test_cli_detect_reports_every_stage(name, tmp_path):
     assert stages == ["load", "preprocess", "normals", "segmentation", "completion", "sampling", "contacts", "collision",
                       "robustness", "ranking"]
     assert all(s["seconds"] >= 0 for s in meta["stages"])
+

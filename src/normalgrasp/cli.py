@@ -46,9 +46,12 @@ def _add_detect(sub):
     p.add_argument("--top", type=int, default=None, help="number of grasps to keep (default 10)")
     p.add_argument("--config", default=None, help="TOML file with per-stage parameters")
     p.add_argument("--camera-pose", default=None, help="4x4 camera2world transform (.npy, .json or text)")
+    p.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                   help="the camera position, for a single view given in the world frame (default: the origin, "
+                        "or the --camera-pose origin)")
     p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"), default=None,
                    help="pinhole intrinsics in pixels, for depth images")
-    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates and of the camera pose's translation (default m)")
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates, of the camera pose's translation and of --viewpoint (default m)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--samples", type=int, default=None, help="number of sampled surface points, by farthest-point sampling (default: one every 2 mm of the objects, [sampling] spacing)")
     p.add_argument("--approach-cone", type=float, nargs=4, metavar=("AX", "AY", "AZ", "DEG"), default=None,
@@ -70,6 +73,8 @@ def run_detect(args) -> int:
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
+    if args.viewpoint is not None and args.camera_pose is not None:
+        raise _usage("give --camera-pose (a camera-frame cloud) or --viewpoint (a world-frame cloud), not both")
     output = args.output or f"grasps{SUFFIXES[args.format]}"
     suffix = Path(output).suffix.lower()
     if suffix and suffix != SUFFIXES[args.format]:
@@ -97,7 +102,8 @@ def run_detect(args) -> int:
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
     t0 = time.perf_counter()
-    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics)
+    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics,
+                       viewpoint_world=args.viewpoint)
     load_seconds = time.perf_counter() - t0
     result = detect(cloud, config=config, progress=progress)
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)

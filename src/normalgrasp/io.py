@@ -94,7 +94,10 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
     camera2world = np.eye(4) if camera2world is None else check_transform(camera2world, "camera2world").copy()
     camera2world[:3, 3] *= UNITS[units]  # the pose's translation is in the cloud's units
     if viewpoint_world is not None:
-        viewpoint_world = np.asarray(viewpoint_world, float) * UNITS[units]
+        viewpoint_world = as_floats(viewpoint_world, "viewpoint_world")
+        if viewpoint_world.shape != (3,) or not np.all(np.isfinite(viewpoint_world)):
+            raise InputError(f"the viewpoint must be three finite numbers (x, y, z), got {viewpoint_world.tolist()}")
+        viewpoint_world = viewpoint_world * UNITS[units]
     if not np.allclose(camera2world, np.eye(4)):
         points = transform_points(camera2world, points)
         if normals is not None:
@@ -178,8 +181,8 @@ def load_camera_pose(path) -> np.ndarray:
     return check_transform(T, f"camera pose in '{path}'")
 
 
-def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cloud:
-    """Read a cloud file into the world frame.
+def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None, viewpoint_world=None) -> Cloud:
+    """Read a cloud file into the world frame (``viewpoint_world``: see :func:`make_cloud`).
 
     Formats: PLY, PCD (ascii, binary, binary_compressed; organized clouds with NaN), XYZ/TXT/PTS
     (3 or 6 columns), NPY/NPZ (n x 3, n x 6 with normals, a float depth image in metres, or a dict
@@ -218,7 +221,7 @@ def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cl
         points = points_from_depth(depth, intrinsics)
     else:
         points, normals = _read_numpy(path, intrinsics)
-    return make_cloud(points, normals, colors, camera2world, units if suffix != ".png" else "m", source)
+    return make_cloud(points, normals, colors, camera2world, units if suffix != ".png" else "m", source, viewpoint_world)
 
 
 def _read_ply(path: Path):

@@ -26,7 +26,7 @@ from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .holding import contact_area, gravity_lever
 from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals, orient_input
-from .preprocess import preprocess, roi_index
+from .preprocess import check_viewpoint, preprocess, roi_index
 from .ranking import alike, band, duplicates_of, select, select_per_object, separations, spread
 from .robustness import evaluate as evaluate_robustness
 from .sampling import candidate_frames, depth_variants, desired_normals, level, level_duplicates
@@ -243,7 +243,7 @@ def as_cloud(points, normals=None, units="m", camera2world=None, viewpoint_world
     if isinstance(points, Cloud):
         return points
     if isinstance(points, (str, Path)):
-        return load_cloud(points, units=units, camera2world=camera2world)
+        return load_cloud(points, units=units, camera2world=camera2world, viewpoint_world=viewpoint_world)
     if hasattr(points, "points") and hasattr(points, "has_normals"):  # open3d.geometry.PointCloud
         if normals is None and points.has_normals():
             normals = np.asarray(points.normals)
@@ -299,6 +299,9 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
                            rep.stages, config, cloud.source, scene_plane, cloud.camera_position_world, warnings=notes)
 
     scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess, config.seed)
+    if config.normals.orientation == "camera":  # a single view's normals face its viewpoint: it must have seen the cloud
+        check_viewpoint(np.concatenate([scene.points_world, scene.table_points_world]), cloud.camera_position_world,
+                        scene.plane, scene.table_points_world)
     plane = scene.plane.to_list() if scene.plane is not None else None
     rep.stage("preprocess", len(cloud), int(scene.object_mask.sum()), **scene.counts)
     if not scene.object_mask.any():

@@ -6,6 +6,10 @@
 3. statistical outlier removal on what is above the plane;
 4. the main region of interest R_m: the clusters of points that stand on the table,
    so that no candidate is sampled on the cloud's edges or on the background.
+
+A cloud the detector would misread is refused in one line: objects that stand on the far side
+of the plane (the viewpoint under the table), and, for a single view (:func:`check_viewpoint`),
+a viewpoint that cannot have seen the points.
 """
 
 from __future__ import annotations
@@ -166,6 +170,7 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         above = height > level
         counts["table_points"] = int(on_table.sum())
         counts["below_table"] = int((height < -level).sum())
+        beyond = points[(height < -level) & (height > -params.max_object_size)]  # the far side, within an object's reach
         index, points = index[above], points[above]
         counts["above_table"] = len(index)
 
@@ -179,6 +184,8 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
 
     object_ids = _objects(points, plane, table_points, params)
     object_mask = object_ids >= 0
+    if plane is not None:
+        _refuse_objects_beyond(beyond, int(object_mask.sum()), plane, table_points, camera_position_world, params)
     counts["objects"] = int(object_ids.max() + 1) if object_mask.any() else 0
     counts["object_points"] = int(object_mask.sum())
     if object_mask.any():  # R_m's box; only the objects' own points are sampled, the rest stay obstacles
@@ -201,6 +208,59 @@ def roi_index(points_world: np.ndarray, params: PreprocessParams) -> np.ndarray:
     if len(index) == 0:
         raise InputError("no point lies inside the region of interest box (check roi_min / roi_max and the frame)")
     return index
+
+
+VIEWPOINT_HINT = "for a cloud in the world frame pass --viewpoint X Y Z (the camera position) or --camera-pose"
+MIN_TABLE_ELEVATION_DEG = 5.0  # a camera sees its table from at least this far above the table's plane
+MAX_BEHIND = 0.02  # share of the points a camera may hold behind itself (more than 90 degrees off its mean ray)
+
+
+def check_viewpoint(points_world: np.ndarray, camera_position_world: np.ndarray, plane: "Plane | None" = None,
+                    table_points_world: "np.ndarray | None" = None) -> None:
+    """Refuse, in one InputError line naming ``--viewpoint``, a viewpoint that cannot have seen the
+    single view ``points_world (n, 3)``: one with the points all around it (a cloud in the world
+    frame with no viewpoint, or a complete scan centred on its origin), or one in the table
+    ``plane``, which a camera there would see edge-on (``table_points_world (t, 3)``)."""
+    where = _where(camera_position_world)
+    rays = thinned(points_world) - camera_position_world
+    rays /= np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-12)
+    behind = float(np.mean(rays @ rays.mean(axis=0) <= 0))
+    if behind > MAX_BEHIND:
+        raise InputError(f"{100 * behind:.0f}% of the points lie behind the viewpoint {where}, more than 90 degrees "
+                         f"off its mean viewing direction: no camera there saw them; {VIEWPOINT_HINT}; for a "
+                         "complete scan of an object pass --no-table --complete")
+    if plane is None or table_points_world is None or not len(table_points_world):
+        return
+    height = abs(float(plane.height(camera_position_world[None])[0]))
+    table = thinned(table_points_world)
+    elevation = np.degrees(np.arcsin(min(1.0, np.median(height / np.linalg.norm(table - camera_position_world, axis=1)))))
+    if elevation < MIN_TABLE_ELEVATION_DEG:
+        raise InputError(f"the viewpoint {where} lies in the table plane ({1000 * height:.0f} mm from it, the table "
+                         f"seen {elevation:.1f} degrees from edge-on): no camera there saw the table; {VIEWPOINT_HINT}")
+
+
+def _refuse_objects_beyond(beyond: np.ndarray, n_objects: int, plane: "Plane", table_points: np.ndarray,
+                           camera_position_world, params: PreprocessParams) -> None:
+    """Refuse (InputError) a cloud whose objects stand on the plane's far side from the camera,
+    ``beyond (b, 3)``, with more points than the ``n_objects`` on its near side: the viewpoint is
+    under the table. A true view sees little beyond its table (its edge, the floor past it)."""
+    e1, e2, lo, hi = _footprint(table_points, plane)
+    uv = np.stack([beyond @ e1, beyond @ e2], axis=1)
+    beyond = beyond[np.all((uv >= lo) & (uv <= hi), axis=1)]  # only these can be objects on the far side
+    if len(beyond) < max(params.cluster_min_points, n_objects):
+        return
+    ids = _objects(beyond, Plane(-plane.normal, -plane.offset), table_points, params)
+    n_beyond = int((ids >= 0).sum())
+    if n_beyond <= n_objects:
+        return
+    counts = f"{n_beyond} object points vs {n_objects}"
+    raise InputError(f"more objects stand on the far side of the table plane from the viewpoint "
+                     f"{_where(camera_position_world)} than on its side ({counts}), as if it were under the table; "
+                     f"{VIEWPOINT_HINT}")
+
+
+def _where(point) -> str:
+    return "(" + ", ".join(f"{v:.3g}" for v in point) + ")"
 
 
 def statistical_inliers(distances: np.ndarray, std_ratio: float) -> np.ndarray:
@@ -297,9 +357,7 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
     voxel_labels = np.asarray(pcd.cluster_dbscan(params.cluster_distance, 1))
     point_labels = voxel_labels[inverse]
 
-    e1, e2 = _plane_basis(plane.normal)
-    table_uv = thinned(np.stack([table_points @ e1, table_points @ e2], axis=1))
-    lo, hi = np.percentile(table_uv, 1, axis=0), np.percentile(table_uv, 99, axis=0)
+    e1, e2, lo, hi = _footprint(table_points, plane)
     height = plane.height(points)
     next_id = 0
     for label in np.unique(point_labels[point_labels >= 0]):
@@ -319,6 +377,14 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
         labels[members] = next_id
         next_id += 1
     return labels
+
+
+def _footprint(table_points: np.ndarray, plane: Plane) -> tuple:
+    """``(e1, e2, lo, hi)``: the plane's axes and the table's box along them (1st to 99th percentile
+    of ``table_points (t, 3)``), where an object's centre must lie."""
+    e1, e2 = _plane_basis(plane.normal)
+    table_uv = thinned(np.stack([table_points @ e1, table_points @ e2], axis=1))
+    return e1, e2, np.percentile(table_uv, 1, axis=0), np.percentile(table_uv, 99, axis=0)
 
 
 def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
