@@ -458,3 +458,48 @@ def test_a_world_frame_view_seen_from_where_no_camera_was_is_refused(origin, wor
     assert np.allclose(again.grasps2world[:, :3, 3] + origin, seen.grasps2world[:, :3, 3], atol=1e-9)
     assert np.allclose(again.grasps2world[:, :3, :3], seen.grasps2world[:, :3, :3], atol=1e-9)
 
+
+def _closed_cylinder(radius=0.03, height=0.12, spacing=0.002):
+    """Points on a closed cylinder (side and both caps) about the z axis, centred on the origin."""
+    turn = np.linspace(0, 2 * np.pi, int(2 * np.pi * radius / spacing), endpoint=False)
+    t, z = np.meshgrid(turn, np.arange(-height / 2, height / 2 + 1e-9, spacing))
+    side = np.stack([radius * np.cos(t.ravel()), radius * np.sin(t.ravel()), z.ravel()], axis=1)
+    g = np.arange(-radius, radius + 1e-9, spacing)
+    disc = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    disc = disc[np.linalg.norm(disc, axis=1) <= radius]
+    caps = [np.column_stack([disc, np.full(len(disc), s * height / 2)]) for s in (-1, 1)]
+    return np.concatenate([side, *caps])
+
+
+def test_a_complete_scan_centred_on_the_origin_is_refused_with_the_flags_that_grasp_it():
+    from normalgrasp.errors import InputError
+
+    points = _closed_cylinder()
+    with pytest.raises(InputError, match="--no-table --complete"):
+        detect(points)  # a single view from the origin, inside the can: every normal would point inwards
+    config = DetectorConfig().replace(preprocess={"table": False}, normals={"orientation": "outward"})
+    result = detect(points, config=config)
+    assert len(result) == 10
+    assert np.allclose(result.widths, 0.06, atol=0.003)  # across the diameter: the can is too tall to close on
+    assert np.all(np.abs(result.grasps2world[:, 2, 0]) < 0.05)  # the closing axis is horizontal
+    assert np.all(np.linalg.norm(result.grasps2world[:, :2, 3], axis=1) < 0.005)  # centred on the can's axis
+
+
+def test_a_cloud_with_no_plane_under_it_is_refused_naming_no_table_and_complete(rng):
+    from normalgrasp.errors import InputError
+
+    sphere = rng.normal(size=(20_000, 3))
+    sphere *= 0.25 / np.linalg.norm(sphere, axis=1, keepdims=True)  # no plane holds 5% of it: a 2 cm band holds 4%
+    with pytest.raises(InputError, match="no table plane found.*--no-table.*--complete"):
+        detect(sphere + [0.0, 0.0, 1.0])
+
+
+def test_a_single_view_of_a_box_without_a_table_is_refused_naming_no_table():
+    from normalgrasp.errors import InputError
+
+    camera2world = scenes.look_at([0.35, 0.15, 0.45], [0.0, 0.0, 0.05])
+    points = scenes.render_depth([scenes.box_mesh((0.05, 0.07, 0.10), yaw=0.3)], camera2world, noise_at_1m=0.001, rng=0)
+    with pytest.raises(InputError, match="face of an object, not a table.*--no-table"):
+        detect(points, camera2world=camera2world)  # its largest face was taken for the table, the others behind it
+    result = detect(points, camera2world=camera2world, config=DetectorConfig().replace(preprocess={"table": False}))
+    assert result.report[1]["objects"] == 1  # with --no-table: the box, whole

@@ -65,3 +65,20 @@ def test_cli_detect_reports_every_stage(name, tmp_path):
                       "robustness", "ranking"]
     assert all(s["seconds"] >= 0 for s in meta["stages"])
 
+
+@needs_shared
+@pytest.mark.parametrize("name,words,flags", [
+    ("gpd/krylon.pcd", "--no-table --complete", {"preprocess": {"table": False}, "normals": {"orientation": "outward"}}),
+    ("pcl/milk_color.pcd", "face of an object.*--no-table", {"preprocess": {"table": False}}),
+])
+def test_object_only_captures_are_refused_naming_the_flags_that_grasp_them(name, words, flags):
+    from normalgrasp.config import DetectorConfig
+    from normalgrasp.errors import InputError
+
+    cloud = load_cloud(REAL / name)
+    with pytest.raises(InputError, match=words):
+        detect(cloud)
+    result = detect(cloud, config=DetectorConfig().replace(**flags))
+    assert len(result) >= 2, result.reason
+    lo, hi = cloud.points_world.min(axis=0), cloud.points_world.max(axis=0)
+    assert np.all((result.grasps2world[:, :3, 3] >= lo) & (result.grasps2world[:, :3, 3] <= hi))

@@ -8,8 +8,8 @@
    so that no candidate is sampled on the cloud's edges or on the background.
 
 A cloud the detector would misread is refused in one line: objects that stand on the far side
-of the plane (the viewpoint under the table), and, for a single view (:func:`check_viewpoint`),
-a viewpoint that cannot have seen the points.
+of the plane (the viewpoint under the table, or a 'table' that is an object's own face), and,
+for a single view (:func:`check_viewpoint`), a viewpoint that cannot have seen the points.
 """
 
 from __future__ import annotations
@@ -148,7 +148,7 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         if len(inliers) < params.plane_min_fraction * len(points) or not np.isfinite(scale) or scale == 0:
             raise InputError(
                 f"no table plane found ({len(inliers)} of {len(points)} points on the best plane); "
-                "for an object-only cloud pass --no-table"
+                "for an object-only cloud pass --no-table (and --complete for a complete scan)"
             )
         normal, offset = model[:3] / scale, model[3] / scale
         side = normal @ camera_position_world + offset
@@ -213,6 +213,7 @@ def roi_index(points_world: np.ndarray, params: PreprocessParams) -> np.ndarray:
 VIEWPOINT_HINT = "for a cloud in the world frame pass --viewpoint X Y Z (the camera position) or --camera-pose"
 MIN_TABLE_ELEVATION_DEG = 5.0  # a camera sees its table from at least this far above the table's plane
 MAX_BEHIND = 0.02  # share of the points a camera may hold behind itself (more than 90 degrees off its mean ray)
+FACE_RATIO = 2.0  # a 'table' less than this many times as wide as the widest object beyond it is its face
 
 
 def check_viewpoint(points_world: np.ndarray, camera_position_world: np.ndarray, plane: "Plane | None" = None,
@@ -242,8 +243,9 @@ def check_viewpoint(points_world: np.ndarray, camera_position_world: np.ndarray,
 def _refuse_objects_beyond(beyond: np.ndarray, n_objects: int, plane: "Plane", table_points: np.ndarray,
                            camera_position_world, params: PreprocessParams) -> None:
     """Refuse (InputError) a cloud whose objects stand on the plane's far side from the camera,
-    ``beyond (b, 3)``, with more points than the ``n_objects`` on its near side: the viewpoint is
-    under the table. A true view sees little beyond its table (its edge, the floor past it)."""
+    ``beyond (b, 3)``, with more points than the ``n_objects`` on its near side: either the 'table'
+    is a face of an object no wider than them (one object and no table), or the viewpoint is under
+    the table. A true view sees little beyond its table (its edge, the floor past it)."""
     e1, e2, lo, hi = _footprint(table_points, plane)
     uv = np.stack([beyond @ e1, beyond @ e2], axis=1)
     beyond = beyond[np.all((uv >= lo) & (uv <= hi), axis=1)]  # only these can be objects on the far side
@@ -254,9 +256,24 @@ def _refuse_objects_beyond(beyond: np.ndarray, n_objects: int, plane: "Plane", t
     if n_beyond <= n_objects:
         return
     counts = f"{n_beyond} object points vs {n_objects}"
+    table = _width(table_points, plane)
+    widest = max(_width(beyond[ids == i], plane) for i in range(int(ids.max()) + 1))
+    if table < FACE_RATIO * widest:
+        raise InputError(f"more objects lie behind the plane taken for the table than in front of it ({counts}), and "
+                         f"it is about as wide as the widest ({table:.2f} m vs {widest:.2f} m): it looks like a face "
+                         "of an object, not a table; for a cloud with no table pass --no-table (and --complete for a "
+                         f"complete scan); if the viewpoint {_where(camera_position_world)} is under the table, "
+                         "pass --viewpoint or --camera-pose")
     raise InputError(f"more objects stand on the far side of the table plane from the viewpoint "
                      f"{_where(camera_position_world)} than on its side ({counts}), as if it were under the table; "
                      f"{VIEWPOINT_HINT}")
+
+
+def _width(points: np.ndarray, plane: "Plane") -> float:
+    """The larger of the extents (m, 2nd to 98th percentile) of ``points (n, 3)`` along the plane."""
+    e1, e2 = _plane_basis(plane.normal)
+    lo, hi = np.percentile(thinned(np.stack([points @ e1, points @ e2], axis=1)), [2, 98], axis=0)
+    return float(np.max(hi - lo))
 
 
 def _where(point) -> str:
