@@ -131,6 +131,49 @@ def test_lying_ply_headers_are_refused_before_open3d_reads(reader, name, data, w
         assert w in message, message
 
 
+def ascii_ply(rows: bytes, n=10, props="property float x\nproperty float y\nproperty float z\n") -> bytes:
+    return f"ply\nformat ascii 1.0\nelement vertex {n}\n{props}end_header\n".encode() + rows
+
+
+GOOD_ROWS = b"".join(b"%g %g %g\n" % (0.1 * i, 0.2, 0.5) for i in range(10))
+
+
+@pytest.mark.parametrize("name,data,words", [  # each was read by Open3D as 10 points, made-up ones among them
+    ("short.ply", ascii_ply(GOOD_ROWS.replace(b" 0.5\n", b"\n")), ("10 rows of 2 numbers", "10 of 3")),
+    ("long.ply", ascii_ply(GOOD_ROWS.replace(b" 0.5\n", b" 0.5 7 7\n")), ("10 rows of 5 numbers",)),
+    ("blank.ply", ascii_ply(GOOD_ROWS[:GOOD_ROWS.index(b"0.5\n") + 4] + b"\n" + GOOD_ROWS[GOOD_ROWS.index(b"0.5\n") + 4:]
+                            .rsplit(b"\n", 2)[0] + b"\n"), ("9 rows of 3 numbers",)),
+    ("words.ply", ascii_ply(GOOD_ROWS.replace(b"0.2", b"abc", 1)), ("not 3 numbers a row",)),
+    ("one_line.ply", ascii_ply(GOOD_ROWS.replace(b"\n", b" ") + b"\n" * 10), ("truncated",)),
+    ("vertex_list.ply", ply(3, 3).replace(b"property float z\n", b"property float z\nproperty list uchar float w\n")
+     + bytes(12), ("list property", "'w'")),
+    ("list_first.ply", ply(3, 3).replace(b"element vertex 3\n", b"element face 0\nproperty list uchar int i\n"
+                                          b"element vertex 3\n"), ("before the vertex element",)),
+])
+def test_ply_data_that_does_not_hold_what_its_header_says_is_refused(reader, name, data, words):
+    outcome, message = reader(name, data)
+    assert outcome == "error", (outcome, message)
+    for w in words:
+        assert w in message, message
+
+
+@pytest.mark.parametrize("ascii", [False, True])
+def test_a_ply_written_by_open3d_reads_back_its_points_normals_and_colours(tmp_path, rng, ascii):
+    import open3d as o3d
+
+    points, normals, colors = rng.uniform(-1, 1, (500, 3)), rng.normal(size=(500, 3)), rng.integers(0, 256, (500, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd.normals, pcd.colors = o3d.utility.Vector3dVector(normals), o3d.utility.Vector3dVector(colors / 255.0)
+    path = tmp_path / "c.ply"
+    o3d.io.write_point_cloud(str(path), pcd, write_ascii=ascii)
+    cloud = load_cloud(path)
+    tolerance = 1e-6 if ascii else 1e-12  # ascii holds the digits Open3D prints; normals are made unit again
+    assert np.allclose(cloud.points_world, points, atol=tolerance, rtol=0)
+    assert np.allclose(cloud.normals_world, normals, atol=tolerance, rtol=0)
+    assert np.array_equal(np.round(cloud.colors * 255), colors)
+
+
 def test_a_ply_that_holds_what_it_says_still_loads(tmp_path):
     path = tmp_path / "ok.ply"
     for binary in (True, False):

@@ -5,7 +5,7 @@ Readers give a :class:`Cloud` in the world frame: the camera frame unless a
 kept, because normals are oriented towards it.
 
 Files are untrusted: :mod:`normalgrasp.untrusted` checks every header against the file (and
-parses PCD itself) before a reader trusts it, and refuses a file larger than its limits
+parses PCD and PLY itself) before a reader trusts it, and refuses a file larger than its limits
 (``MAX_POINTS``, ``MAX_BYTES``), so a malformed file ends in one InputError line.
 
 Writers are atomic: they write a temporary file beside the target and rename it, so a
@@ -200,7 +200,7 @@ def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None, viewp
     if suffix == ".pcd":
         points, normals, colors = untrusted.read_pcd(path)
     elif suffix == ".ply":
-        points, normals, colors = _read_ply(path)
+        points, normals, colors = untrusted.read_ply(path)
     elif suffix in (".xyz", ".xyzn", ".pts", ".txt"):
         import warnings
 
@@ -222,25 +222,6 @@ def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None, viewp
     else:
         points, normals = _read_numpy(path, intrinsics)
     return make_cloud(points, normals, colors, camera2world, units if suffix != ".png" else "m", source, viewpoint_world)
-
-
-def _read_ply(path: Path):
-    """Points, normals and colors of a PLY file whose header :func:`untrusted.check_ply` has
-    checked against the file, read by Open3D."""
-    import open3d as o3d
-
-    n = untrusted.check_ply(path)
-    try:
-        pcd = o3d.io.read_point_cloud(str(path), format="ply", remove_nan_points=False, remove_infinite_points=False)
-    except (RuntimeError, UnicodeDecodeError) as exc:
-        raise InputError(f"input '{path}' could not be read ({exc})") from None
-    points = np.asarray(pcd.points)
-    if len(points) != n:
-        raise InputError(f"input '{path}' could not be read: its PLY header says {n} vertices, {len(points)} were "
-                         f"read (corrupt data?)")
-    normals = np.asarray(pcd.normals) if pcd.has_normals() else None
-    colors = np.asarray(pcd.colors) if pcd.has_colors() else None
-    return points, normals, colors
 
 
 def _read_png_depth(path: Path) -> np.ndarray:

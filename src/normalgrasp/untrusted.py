@@ -6,8 +6,10 @@ hang, a made-up point or a crash inside a C++ reader:
 * PCD (ascii, binary, binary_compressed) is parsed here, in numpy: no C++ reader sees it. It
   gives Open3D's points and colours, faster (0.019 s vs 0.036 s on PCL's 307k-point
   binary_compressed table scene, 0.030 s vs 0.053 s on GPD's 104k-point ascii table_mug).
-* PLY and PNG headers are checked here (element counts against the file size or its line count;
-  the image size) before Open3D reads the data.
+* PLY is parsed here too (its vertex element, in numpy), once its header is checked against the
+  file: a vertex line with too few or too many numbers, or a binary file cut short, is refused
+  where Open3D's reader warned and returned zeros or leftovers of an earlier read.
+* PNG headers are checked here (the image size, every chunk's checksum) before Open3D reads the data.
 * NPY and NPZ headers are read here, and an array is refused before it is read when it is larger
   than the limits below, or larger than the file holds.
 
@@ -159,22 +161,23 @@ def read_pcd(path) -> tuple:
     return points, normals, colors
 
 
-def _ascii_table(path: Path, body, n: int, columns: int) -> np.ndarray:
-    """The ``(n, columns)`` numbers of an ascii PCD's data, or an InputError."""
+def _ascii_table(path: Path, body, n: int, columns: int, what: str = "PCD", skip: int = 0) -> np.ndarray:
+    """The ``(n, columns)`` numbers of the ``n`` rows after the first ``skip`` of an ascii PCD's or
+    PLY's data, or an InputError (a blank row among them is one too few)."""
     try:
         text = bytes(body).decode("ascii")
     except UnicodeDecodeError:
-        raise InputError(f"input '{path}': its ascii PCD data holds bytes that are not ASCII") from None
-    rows = text.split("\n", n)[:n] if text else []
+        raise InputError(f"input '{path}': its ascii {what} data holds bytes that are not ASCII") from None
+    rows = text.split("\n", skip + n)[skip:skip + n] if text else []
     if len(rows) < n or not rows[-1].strip():
-        raise InputError(f"input '{path}' is truncated: its PCD header says {n} points but fewer rows follow it")
+        raise InputError(f"input '{path}' is truncated: its {what} header says {n} points but fewer rows follow it")
     try:
         table = np.loadtxt(rows, ndmin=2, dtype=float, comments=None)
     except ValueError as exc:
-        raise InputError(f"input '{path}': its ascii PCD data is not {columns} numbers a row "
+        raise InputError(f"input '{path}': its ascii {what} data is not {columns} numbers a row "
                          f"({str(exc).splitlines()[0][:80]})") from None
     if table.shape != (n, columns):
-        raise InputError(f"input '{path}': its ascii PCD data is {table.shape[0]} rows of {table.shape[1]} numbers; "
+        raise InputError(f"input '{path}': its ascii {what} data is {table.shape[0]} rows of {table.shape[1]} numbers; "
                          f"the header says {n} of {columns}")
     return table
 
@@ -204,24 +207,78 @@ def _pcd_decompress(path: Path, body, size: int) -> bytes:
 
 # --- PLY -----------------------------------------------------------------------------------------
 
-PLY_TYPES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
-             "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
-PLY_INTEGERS = {"char", "uchar", "int8", "uint8", "short", "ushort", "int16", "uint16", "int", "uint", "int32", "uint32"}
+PLY_DTYPES = {"char": "i1", "uchar": "u1", "int8": "i1", "uint8": "u1", "short": "i2", "ushort": "u2", "int16": "i2",
+              "uint16": "u2", "int": "i4", "uint": "u4", "int32": "i4", "uint32": "u4", "float": "f4", "float32": "f4",
+              "double": "f8", "float64": "f8"}
+PLY_TYPES = {name: np.dtype(code).itemsize for name, code in PLY_DTYPES.items()}
+PLY_INTEGERS = {name for name, code in PLY_DTYPES.items() if code[0] in "iu"}
+
+
+def read_ply(path) -> tuple:
+    """Points ``(n, 3)``, normals ``(n, 3)`` or None and colors ``(n, 3)`` in [0, 1] or None (the
+    ``red green blue`` properties over 255, as Open3D reads them), from the vertex element of a
+    PLY file, parsed here in numpy once :func:`check_ply` has checked the header.
+
+    Ascii: the vertex lines must each hold one number per property (a short, long, blank or
+    non-numeric line is refused, where a token reader would shift every later vertex). Binary:
+    exactly the bytes the properties declare. A list property of the vertex, or an element with
+    list properties before the vertex element in a binary file, is refused: the vertex data's
+    place would depend on it."""
+    path = Path(path)
+    fmt, elements, start = _ply_header(path)
+    at = next(i for i, e in enumerate(elements) if e[0] == "vertex")
+    _, n, props = elements[at]
+    listed = [name for _, is_list, name, _ in props if is_list]
+    if listed:
+        raise InputError(f"input '{path}': the PLY vertex has a list property ('{listed[0]}'); normalgrasp reads "
+                         f"vertices of numbers only")
+    names = [name for _, _, name, _ in props]
+    if fmt == "ascii":
+        with path.open("rb") as f:
+            f.seek(start)
+            table = _ascii_table(path, f.read(), n, len(props), "PLY", skip=sum(e[1] for e in elements[:at]))
+        columns = {name: table[:, i] for i, name in enumerate(names)}
+    else:
+        if any(is_list for e in elements[:at] for _, is_list, _, _ in e[2]):
+            raise InputError(f"input '{path}': a PLY element with list properties comes before the vertex element; "
+                             f"normalgrasp reads binary PLY files whose vertices come first")
+        offset = start + sum(count * sum(size for size, _, _, _ in p) for _, count, p in elements[:at])
+        order = "<" if fmt == "binary_little_endian" else ">"
+        record = np.dtype({"names": names, "formats": [order + PLY_DTYPES[kind] for _, _, _, kind in props]})
+        with path.open("rb") as f:
+            f.seek(offset)
+            data = f.read(n * record.itemsize)
+        if len(data) < n * record.itemsize:
+            raise InputError(f"input '{path}' is truncated: its PLY header says {n} vertices of {record.itemsize} "
+                             f"bytes after byte {offset}, {len(data)} bytes follow")
+        columns = np.frombuffer(data, record, count=n)
+    with np.errstate(all="ignore"):  # any bit pattern is a float: NaN rows are dropped later
+        points = np.stack([columns[a] for a in "xyz"], axis=1).astype(float)
+        normals = np.stack([columns[a] for a in ("nx", "ny", "nz")], axis=1).astype(float) if "nx" in names else None
+        colors = (np.stack([columns[a] for a in ("red", "green", "blue")], axis=1).astype(float) / 255.0
+                  if {"red", "green", "blue"} <= set(names) else None)
+    return points, normals, colors
 
 
 def check_ply(path) -> int:
-    """Check a PLY header against the file before Open3D reads it; return its vertex count.
+    """Check a PLY header against the file; return its vertex count (:func:`_ply_header`)."""
+    _, elements, _ = _ply_header(Path(path))
+    return next(count for name, count, _ in elements if name == "vertex")
+
+
+def _ply_header(path: Path) -> tuple:
+    """``(format, elements, data offset)`` of a PLY file whose header is checked against the file;
+    ``elements``: ``[name, count, [(size, is_list, property name, type), ...]]``.
 
     Binary: the elements need at least as many bytes as follow the header (a list entry counts
     its length field only). Ascii: at least one line per element entry."""
-    path = Path(path)
     file_size = path.stat().st_size
     with path.open("rb") as f:
         head = f.read(MAX_HEADER)
     lines, start = _text_header(path, head, b"end_header", "PLY")
     if lines[0] != ["ply"]:
         raise InputError(f"input '{path}' is not a PLY file: it does not start with 'ply'")
-    fmt, elements = None, []  # elements: [name, count, [(type or (count type, item type)), name]]
+    fmt, elements = None, []
     for words in lines[1:-1]:
         key = words[0]
         if key in ("comment", "obj_info"):
@@ -231,10 +288,10 @@ def check_ply(path) -> int:
         elif key == "element" and len(words) == 3:
             elements.append([words[1], _count(path, words[2], f"element {words[1]}"), []])
         elif key == "property" and elements and len(words) == 3 and words[1] in PLY_TYPES:
-            elements[-1][2].append((PLY_TYPES[words[1]], 0, words[2]))
+            elements[-1][2].append((PLY_TYPES[words[1]], 0, words[2], words[1]))
         elif key == "property" and elements and len(words) == 5 and words[1] == "list" and words[2] in PLY_INTEGERS \
                 and words[3] in PLY_TYPES:
-            elements[-1][2].append((PLY_TYPES[words[2]], 1, words[4]))
+            elements[-1][2].append((PLY_TYPES[words[2]], 1, words[4], words[3]))
         else:
             raise InputError(f"input '{path}': bad PLY header line '{' '.join(words)[:60]}'")
     if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
@@ -242,13 +299,13 @@ def check_ply(path) -> int:
     vertex = [e for e in elements if e[0] == "vertex"]
     if len(vertex) != 1 or any(len(set(p[2] for p in e[2])) != len(e[2]) for e in elements):
         raise InputError(f"input '{path}': a PLY file needs one 'element vertex', and names each property once")
-    props = {name: is_list for _, is_list, name in vertex[0][2]}
+    props = {name: is_list for _, is_list, name, _ in vertex[0][2]}
     if any(props.get(a, 1) for a in "xyz"):
         raise InputError(f"input '{path}': the PLY vertex lacks x, y or z (got {' '.join(props)[:60]})")
     if 0 < len({"nx", "ny", "nz"} & set(props)) < 3:
         raise InputError(f"input '{path}': the PLY vertex has some of nx, ny, nz but not all three")
     n = vertex[0][1]
-    check_size(path, n, n * sum(size for size, _, _ in vertex[0][2]))
+    check_size(path, n, n * sum(size for size, _, _, _ in vertex[0][2]))
     if n == 0:
         raise InputError(f"input '{path}': the cloud is empty (element vertex 0)")
     if fmt == "ascii":
@@ -259,11 +316,11 @@ def check_ply(path) -> int:
         if have + (file_size > start and not _ends_with_newline(path)) < need:
             raise InputError(f"input '{path}' is truncated: its PLY header says {need} entries but {have} lines follow it")
     else:
-        need = sum(count * sum(size for size, _, _ in props_) for _, count, props_ in elements)
+        need = sum(count * sum(size for size, _, _, _ in props_) for _, count, props_ in elements)
         if file_size - start < need:
             raise InputError(f"input '{path}' is truncated: its PLY header needs at least {need} bytes after it, "
                              f"{file_size - start} follow it")
-    return n
+    return fmt, elements, start
 
 
 def _ends_with_newline(path: Path) -> bool:
