@@ -213,6 +213,7 @@ def roi_index(points_world: np.ndarray, params: PreprocessParams) -> np.ndarray:
 VIEWPOINT_HINT = "for a cloud in the world frame pass --viewpoint X Y Z (the camera position) or --camera-pose"
 MIN_TABLE_ELEVATION_DEG = 5.0  # a camera sees its table from at least this far above the table's plane
 MAX_BEHIND = 0.02  # share of the points a camera may hold behind itself (more than 90 degrees off its mean ray)
+VIEW_SAMPLE = 10_000  # points the viewpoint checks look at (evenly thinned): enough for a 2% share or a median
 FACE_RATIO = 2.0  # a 'table' less than this many times as wide as the widest object beyond it is its face
 
 
@@ -223,7 +224,7 @@ def check_viewpoint(points_world: np.ndarray, camera_position_world: np.ndarray,
     frame with no viewpoint, or a complete scan centred on its origin), or one in the table
     ``plane``, which a camera there would see edge-on (``table_points_world (t, 3)``)."""
     where = _where(camera_position_world)
-    rays = thinned(points_world) - camera_position_world
+    rays = thinned(points_world, VIEW_SAMPLE) - camera_position_world
     rays /= np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-12)
     behind = float(np.mean(rays @ rays.mean(axis=0) <= 0))
     if behind > MAX_BEHIND:
@@ -233,7 +234,7 @@ def check_viewpoint(points_world: np.ndarray, camera_position_world: np.ndarray,
     if plane is None or table_points_world is None or not len(table_points_world):
         return
     height = abs(float(plane.height(camera_position_world[None])[0]))
-    table = thinned(table_points_world)
+    table = thinned(table_points_world, VIEW_SAMPLE)
     elevation = np.degrees(np.arcsin(min(1.0, np.median(height / np.linalg.norm(table - camera_position_world, axis=1)))))
     if elevation < MIN_TABLE_ELEVATION_DEG:
         raise InputError(f"the viewpoint {where} lies in the table plane ({1000 * height:.0f} mm from it, the table "
@@ -246,6 +247,8 @@ def _refuse_objects_beyond(beyond: np.ndarray, n_objects: int, plane: "Plane", t
     ``beyond (b, 3)``, with more points than the ``n_objects`` on its near side: either the 'table'
     is a face of an object no wider than them (one object and no table), or the viewpoint is under
     the table. A true view sees little beyond its table (its edge, the floor past it)."""
+    if len(beyond) < max(params.cluster_min_points, n_objects):  # the common case: nothing to look at
+        return
     e1, e2, lo, hi = _footprint(table_points, plane)
     uv = np.stack([beyond @ e1, beyond @ e2], axis=1)
     beyond = beyond[np.all((uv >= lo) & (uv <= hi), axis=1)]  # only these can be objects on the far side
