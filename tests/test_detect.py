@@ -370,3 +370,136 @@ def test_voxel_index_numbers_voxels_as_a_sort_of_their_keys_does():
         inverse, count = voxel_index(points, size)
         keys, expected = np.unique(voxel_keys(points, size), return_inverse=True)
         assert count == len(keys) and np.array_equal(inverse, expected.ravel())
+
+
+def test_the_scale_check_runs_on_the_region_of_interest_not_on_what_it_crops_away():
+    from normalgrasp.errors import InputError
+
+    points, normals = scenes.box_on_table(spacing=0.003)
+    g = np.arange(-1.0, 1.0, 0.02)
+    wall = np.stack(np.meshgrid(g, g + 1.0), axis=-1).reshape(-1, 2)  # 10,000 points 6 m behind the table
+    wall = np.column_stack([np.full(len(wall), -6.0), wall])
+    cluttered = np.concatenate([points, wall]), np.concatenate([normals, np.tile([1.0, 0.0, 0.0], (len(wall), 1))])
+    with pytest.raises(InputError, match="spans 6 m"):  # without a region of interest the wall is part of the input
+        detect(*cluttered, viewpoint_world=VIEW)
+    config = DetectorConfig().replace(preprocess={"roi_min": (-0.3, -0.3, -0.1), "roi_max": (0.3, 0.3, 0.4)})
+    result = detect(*cluttered, config, viewpoint_world=VIEW)
+    alone = detect(points, normals, config, viewpoint_world=VIEW)
+    assert len(result) == len(alone) == 10
+    assert np.allclose(result.grasps2world, alone.grasps2world)
+
+
+def test_a_cluster_preprocessing_rejects_is_an_obstacle_never_a_grasped_object():
+    boxes = [scenes.box_surface((0.05, 0.07, 0.12), 0.002, centre=(x, 0.0, 0.0)) for x in (-0.13, 0.13)]
+    slab = scenes.box_surface((0.04, 0.06, 0.03), 0.002, centre=(0.0, 0.0, 0.06), bottom=True)  # floats 6 cm up
+    table = scenes.plane_surface(0.6, 0.004)
+    free = (np.abs(np.abs(table[0][:, 0]) - 0.13) > 0.03) | (np.abs(table[0][:, 1]) > 0.04)
+    points = np.concatenate([boxes[0][0], boxes[1][0], slab[0], table[0][free]])
+    normals = np.concatenate([boxes[0][1], boxes[1][1], slab[1], table[1][free]])
+    config = DetectorConfig().replace(ranking={"top_k": 5, "per_object": True})
+    result = detect(points, normals, config, viewpoint_world=[0.0, 0.5, 0.6])
+    assert result.report[1]["objects"] == 2  # the slab is in the boxes' bounding box, but no object: it floats
+    centres = result.grasps2world[:, :3, 3]
+    assert len(result) == 10 and sorted(result.object_ids) == [0] * 5 + [1] * 5
+    assert np.all(np.abs(np.abs(centres[:, 0]) - 0.13) < 0.03)  # on a box, none on the slab between them
+    assert np.all(np.sign(centres[:, 0]) == np.where(result.object_ids == 0, -1, 1))
+
+
+def _single_view_box(yaw=0.4):
+    import open3d as o3d
+
+    from normalgrasp.frames import transform_points
+
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at([0.5, 0.1, 0.6], [0.0, 0.0, 0.05])
+    points = scenes.render_depth([scenes.box_mesh((0.05, 0.07, 0.10), yaw=yaw), table], camera2world, width=320,
+                                 height=240, fx=262.5, fy=262.5, noise_at_1m=0.001, rng=0)
+    return points, camera2world, transform_points(camera2world, points)
+
+
+def test_input_normals_that_point_inwards_are_flipped_and_the_result_says_so():
+    from normalgrasp.normals import NormalParams, estimate_normals
+
+    _, camera2world, points_world = _single_view_box()
+    normals = estimate_normals(points_world, camera2world[:3, 3], NormalParams())  # towards the camera: outward
+    given = detect(points_world, normals, viewpoint_world=camera2world[:3, 3])
+    inward = detect(points_world, -normals, viewpoint_world=camera2world[:3, 3])
+    assert len(given) == 10 and not given.warnings
+    assert len(inward) == 10 and np.array_equal(inward.grasps2world, given.grasps2world)
+    assert len(inward.warnings) == 1 and "point into the objects" in inward.warnings[0]
+    assert inward.report[2]["source"] == "input, flipped"
+
+
+def test_inward_normals_of_a_complete_cloud_are_flipped_too():
+    points, normals = scenes.box_on_table()
+    config = DetectorConfig().replace(normals={"orientation": "outward"})
+    given = detect(points, normals, config, viewpoint_world=VIEW)
+    inward = detect(points, -normals, config, viewpoint_world=VIEW)
+    assert len(given) == 10 and not given.warnings
+    assert np.array_equal(inward.grasps2world, given.grasps2world) and "centroid" in inward.warnings[0]
+
+
+@pytest.mark.parametrize("origin,words", [
+    ((0.0, 0.0, 0.0), ("behind the viewpoint",)),  # the world origin on the table, under the box
+    ((-0.6, 0.0, 0.0), ("lies in the table plane",)),  # on the table's plane, off its edge (a robot's base)
+    ((0.0, 0.0, -0.75), ("far side of the table plane",)),  # on the floor under the table
+])
+def test_a_world_frame_view_seen_from_where_no_camera_was_is_refused(origin, words):
+    from normalgrasp.errors import InputError
+
+    points_camera, camera2world, points_world = _single_view_box()
+    seen = detect(points_camera, camera2world=camera2world)
+    world2frame = points_world - np.asarray(origin)  # the same view, in a frame with its origin at ``origin``
+    with pytest.raises(InputError, match="--viewpoint X Y Z") as refused:
+        detect(world2frame)
+    assert all(w in str(refused.value) for w in words), refused.value
+    again = detect(world2frame, viewpoint_world=camera2world[:3, 3] - origin)
+    assert len(seen) == len(again) == 10
+    assert np.allclose(again.grasps2world[:, :3, 3] + origin, seen.grasps2world[:, :3, 3], atol=1e-9)
+    assert np.allclose(again.grasps2world[:, :3, :3], seen.grasps2world[:, :3, :3], atol=1e-9)
+
+
+def _closed_cylinder(radius=0.03, height=0.12, spacing=0.002):
+    """Points on a closed cylinder (side and both caps) about the z axis, centred on the origin."""
+    turn = np.linspace(0, 2 * np.pi, int(2 * np.pi * radius / spacing), endpoint=False)
+    t, z = np.meshgrid(turn, np.arange(-height / 2, height / 2 + 1e-9, spacing))
+    side = np.stack([radius * np.cos(t.ravel()), radius * np.sin(t.ravel()), z.ravel()], axis=1)
+    g = np.arange(-radius, radius + 1e-9, spacing)
+    disc = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    disc = disc[np.linalg.norm(disc, axis=1) <= radius]
+    caps = [np.column_stack([disc, np.full(len(disc), s * height / 2)]) for s in (-1, 1)]
+    return np.concatenate([side, *caps])
+
+
+def test_a_complete_scan_centred_on_the_origin_is_refused_with_the_flags_that_grasp_it():
+    from normalgrasp.errors import InputError
+
+    points = _closed_cylinder()
+    with pytest.raises(InputError, match="--no-table --complete"):
+        detect(points)  # a single view from the origin, inside the can: every normal would point inwards
+    config = DetectorConfig().replace(preprocess={"table": False}, normals={"orientation": "outward"})
+    result = detect(points, config=config)
+    assert len(result) == 10
+    assert np.allclose(result.widths, 0.06, atol=0.003)  # across the diameter: the can is too tall to close on
+    assert np.all(np.abs(result.grasps2world[:, 2, 0]) < 0.05)  # the closing axis is horizontal
+    assert np.all(np.linalg.norm(result.grasps2world[:, :2, 3], axis=1) < 0.005)  # centred on the can's axis
+
+
+def test_a_cloud_with_no_plane_under_it_is_refused_naming_no_table_and_complete(rng):
+    from normalgrasp.errors import InputError
+
+    sphere = rng.normal(size=(20_000, 3))
+    sphere *= 0.25 / np.linalg.norm(sphere, axis=1, keepdims=True)  # no plane holds 5% of it: a 2 cm band holds 4%
+    with pytest.raises(InputError, match="no table plane found.*--no-table.*--complete"):
+        detect(sphere + [0.0, 0.0, 1.0])
+
+
+def test_a_single_view_of_a_box_without_a_table_is_refused_naming_no_table():
+    from normalgrasp.errors import InputError
+
+    camera2world = scenes.look_at([0.35, 0.15, 0.45], [0.0, 0.0, 0.05])
+    points = scenes.render_depth([scenes.box_mesh((0.05, 0.07, 0.10), yaw=0.3)], camera2world, noise_at_1m=0.001, rng=0)
+    with pytest.raises(InputError, match="face of an object, not a table.*--no-table"):
+        detect(points, camera2world=camera2world)  # its largest face was taken for the table, the others behind it
+    result = detect(points, camera2world=camera2world, config=DetectorConfig().replace(preprocess={"table": False}))
+    assert result.report[1]["objects"] == 1  # with --no-table: the box, whole

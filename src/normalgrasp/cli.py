@@ -7,7 +7,6 @@ Every error a user can cause ends in one line on stderr and a non-zero exit code
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -47,9 +46,12 @@ def _add_detect(sub):
     p.add_argument("--top", type=int, default=None, help="number of grasps to keep (default 10)")
     p.add_argument("--config", default=None, help="TOML file with per-stage parameters")
     p.add_argument("--camera-pose", default=None, help="4x4 camera2world transform (.npy, .json or text)")
+    p.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                   help="the camera position, for a single view given in the world frame (default: the origin, "
+                        "or the --camera-pose origin)")
     p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"), default=None,
                    help="pinhole intrinsics in pixels, for depth images")
-    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates and of the camera pose's translation (default m)")
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates, of the camera pose's translation and of --viewpoint (default m)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--samples", type=int, default=None, help="number of sampled surface points, by farthest-point sampling (default: one every 2 mm of the objects, [sampling] spacing)")
     p.add_argument("--approach-cone", type=float, nargs=4, metavar=("AX", "AY", "AZ", "DEG"), default=None,
@@ -66,11 +68,13 @@ def _add_detect(sub):
 def run_detect(args) -> int:
     from .config import load_config
     from .errors import InputError
-    from .io import check_output, load_camera_pose, load_cloud, write_graspnet, write_json
+    from .io import check_output, json_text, load_camera_pose, load_cloud, write_graspnet, write_json
     from .pipeline import detect
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
+    if args.viewpoint is not None and args.camera_pose is not None:
+        raise _usage("give --camera-pose (a camera-frame cloud) or --viewpoint (a world-frame cloud), not both")
     output = args.output or f"grasps{SUFFIXES[args.format]}"
     suffix = Path(output).suffix.lower()
     if suffix and suffix != SUFFIXES[args.format]:
@@ -98,11 +102,14 @@ def run_detect(args) -> int:
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
     t0 = time.perf_counter()
-    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics)
+    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics,
+                       viewpoint_world=args.viewpoint)
     load_seconds = time.perf_counter() - t0
     result = detect(cloud, config=config, progress=progress)
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
     progress.close()
+    for warning in result.warnings:  # even with --quiet: wrong input never passes silently
+        print(f"normalgrasp: warning: {warning}", file=sys.stderr)
     if args.format == "graspnet":
         write_graspnet(result, output)
     else:
@@ -112,7 +119,7 @@ def run_detect(args) -> int:
 
         render(result, cloud, html=args.html, png=args.png)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=1))
+        print(json_text(result), end="")
     elif not args.quiet:
         print(result.table())
         print(f"{len(result)} grasps in {result.seconds:.2f} s -> {output}")
@@ -153,15 +160,9 @@ def run_demo(args) -> int:
 
 
 def _viz_outputs(out: Path) -> list:
-    try:
-        import matplotlib  # noqa: F401
+    from .errors import optional
 
-        import normalgrasp.viz  # noqa: F401
-    except ImportError as exc:
-        from .errors import missing_package
-
-        if missing_package(exc) is None:
-            raise
+    if optional("matplotlib") is None:
         return []
     return ["--html", str(out / "view.html"), "--png", str(out / "view.png")]
 
@@ -248,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="normalgrasp", description="Analytical 6-DOF grasp detection from point clouds.")
     parser.add_argument("--version", action="version", version=f"normalgrasp {__version__}")
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    common.add_argument("--quiet", action="store_true", help="print nothing but errors and warnings")
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: argparse.ArgumentParser(parents=[common], **kw))
     _add_detect(sub)

@@ -5,7 +5,7 @@ Readers give a :class:`Cloud` in the world frame: the camera frame unless a
 kept, because normals are oriented towards it.
 
 Files are untrusted: :mod:`normalgrasp.untrusted` checks every header against the file (and
-parses PCD itself) before a reader trusts it, and refuses a file larger than its limits
+parses PCD and PLY itself) before a reader trusts it, and refuses a file larger than its limits
 (``MAX_POINTS``, ``MAX_BYTES``), so a malformed file ends in one InputError line.
 
 Writers are atomic: they write a temporary file beside the target and rename it, so a
@@ -94,7 +94,10 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
     camera2world = np.eye(4) if camera2world is None else check_transform(camera2world, "camera2world").copy()
     camera2world[:3, 3] *= UNITS[units]  # the pose's translation is in the cloud's units
     if viewpoint_world is not None:
-        viewpoint_world = np.asarray(viewpoint_world, float) * UNITS[units]
+        viewpoint_world = as_floats(viewpoint_world, "viewpoint_world")
+        if viewpoint_world.shape != (3,) or not np.all(np.isfinite(viewpoint_world)):
+            raise InputError(f"the viewpoint must be three finite numbers (x, y, z), got {viewpoint_world.tolist()}")
+        viewpoint_world = viewpoint_world * UNITS[units]
     if not np.allclose(camera2world, np.eye(4)):
         points = transform_points(camera2world, points)
         if normals is not None:
@@ -178,8 +181,8 @@ def load_camera_pose(path) -> np.ndarray:
     return check_transform(T, f"camera pose in '{path}'")
 
 
-def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cloud:
-    """Read a cloud file into the world frame.
+def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None, viewpoint_world=None) -> Cloud:
+    """Read a cloud file into the world frame (``viewpoint_world``: see :func:`make_cloud`).
 
     Formats: PLY, PCD (ascii, binary, binary_compressed; organized clouds with NaN), XYZ/TXT/PTS
     (3 or 6 columns), NPY/NPZ (n x 3, n x 6 with normals, a float depth image in metres, or a dict
@@ -197,7 +200,7 @@ def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cl
     if suffix == ".pcd":
         points, normals, colors = untrusted.read_pcd(path)
     elif suffix == ".ply":
-        points, normals, colors = _read_ply(path)
+        points, normals, colors = untrusted.read_ply(path)
     elif suffix in (".xyz", ".xyzn", ".pts", ".txt"):
         import warnings
 
@@ -218,26 +221,7 @@ def load_cloud(path, units: str = "m", camera2world=None, intrinsics=None) -> Cl
         points = points_from_depth(depth, intrinsics)
     else:
         points, normals = _read_numpy(path, intrinsics)
-    return make_cloud(points, normals, colors, camera2world, units if suffix != ".png" else "m", source)
-
-
-def _read_ply(path: Path):
-    """Points, normals and colors of a PLY file whose header :func:`untrusted.check_ply` has
-    checked against the file, read by Open3D."""
-    import open3d as o3d
-
-    n = untrusted.check_ply(path)
-    try:
-        pcd = o3d.io.read_point_cloud(str(path), format="ply", remove_nan_points=False, remove_infinite_points=False)
-    except (RuntimeError, UnicodeDecodeError) as exc:
-        raise InputError(f"input '{path}' could not be read ({exc})") from None
-    points = np.asarray(pcd.points)
-    if len(points) != n:
-        raise InputError(f"input '{path}' could not be read: its PLY header says {n} vertices, {len(points)} were "
-                         f"read (corrupt data?)")
-    normals = np.asarray(pcd.normals) if pcd.has_normals() else None
-    colors = np.asarray(pcd.colors) if pcd.has_colors() else None
-    return points, normals, colors
+    return make_cloud(points, normals, colors, camera2world, units if suffix != ".png" else "m", source, viewpoint_world)
 
 
 def _read_png_depth(path: Path) -> np.ndarray:
@@ -370,9 +354,21 @@ def write_atomic(path, write) -> None:
         raise
 
 
+def json_text(result) -> str:
+    """``result.to_dict()`` as JSON text (schema ``normalgrasp.grasps/1``). A NaN or inf is not
+    JSON: it is refused as the internal error it would be, in one line, before anything is written."""
+    from .errors import NormalGraspError
+
+    try:
+        return json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n"
+    except ValueError as exc:
+        raise NormalGraspError(f"internal error: the result holds a value JSON cannot hold ({exc}); "
+                               "nothing was written; please report it with the input") from None
+
+
 def write_json(result, path) -> None:
-    """Write ``result.to_dict()`` as JSON (schema ``normalgrasp.grasps/1``)."""
-    text = json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n"
+    """Write ``result.to_dict()`` as JSON (:func:`json_text`)."""
+    text = json_text(result)
     write_atomic(path, lambda f: f.write(text.encode()))
 
 

@@ -6,6 +6,10 @@
 3. statistical outlier removal on what is above the plane;
 4. the main region of interest R_m: the clusters of points that stand on the table,
    so that no candidate is sampled on the cloud's edges or on the background.
+
+A cloud the detector would misread is refused in one line: objects that stand on the far side
+of the plane (the viewpoint under the table, or a 'table' that is an object's own face), and,
+for a single view (:func:`check_viewpoint`), a viewpoint that cannot have seen the points.
 """
 
 from __future__ import annotations
@@ -96,8 +100,9 @@ class Scene:
     """What later stages need from a pre-processed cloud.
 
     points_world : (m, 3) every point kept above the table (objects and background), metres
-    object_mask : (m,) bool, True for points of the objects in R_m (where candidates are sampled)
-    object_ids : (m,) int, the object cluster of each point (-1 outside R_m)
+    object_mask : (m,) bool, True for the points of an object (where candidates are sampled); the
+        others (a rejected cluster, the background) are obstacles only
+    object_ids : (m,) int, the object cluster of each point (-1 for none)
     plane : the table plane, or None when ``table=False``
     roi_min, roi_max : (3,) corners of R_m's bounding box in the world frame
     kept_index : (m,) int, row of each kept point in the input cloud
@@ -128,14 +133,9 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
     object is returned with an empty ``object_mask``; the pipeline reports it as "no grasp".
     """
     counts = {"in": len(points_world)}
-    index = np.arange(len(points_world))
+    index = roi_index(points_world, params)
     if params.roi_min is not None:
-        lo, hi = np.asarray(params.roi_min, float), np.asarray(params.roi_max, float)
-        inside = np.all((points_world >= lo) & (points_world <= hi), axis=1)
-        index = index[inside]
         counts["after_roi_crop"] = len(index)
-        if len(index) == 0:
-            raise InputError("no point lies inside the region of interest box (check roi_min / roi_max and the frame)")
     points = points_world[index]
 
     plane = None
@@ -148,7 +148,7 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         if len(inliers) < params.plane_min_fraction * len(points) or not np.isfinite(scale) or scale == 0:
             raise InputError(
                 f"no table plane found ({len(inliers)} of {len(points)} points on the best plane); "
-                "for an object-only cloud pass --no-table"
+                "for an object-only cloud pass --no-table (and --complete for a complete scan)"
             )
         normal, offset = model[:3] / scale, model[3] / scale
         side = normal @ camera_position_world + offset
@@ -170,6 +170,7 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         above = height > level
         counts["table_points"] = int(on_table.sum())
         counts["below_table"] = int((height < -level).sum())
+        beyond = points[(height < -level) & (height > -params.max_object_size)]  # the far side, within an object's reach
         index, points = index[above], points[above]
         counts["above_table"] = len(index)
 
@@ -183,18 +184,103 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
 
     object_ids = _objects(points, plane, table_points, params)
     object_mask = object_ids >= 0
+    if plane is not None:
+        _refuse_objects_beyond(beyond, int(object_mask.sum()), plane, table_points, camera_position_world, params)
     counts["objects"] = int(object_ids.max() + 1) if object_mask.any() else 0
     counts["object_points"] = int(object_mask.sum())
-    if object_mask.any():
+    if object_mask.any():  # R_m's box; only the objects' own points are sampled, the rest stay obstacles
         roi_min = points[object_mask].min(axis=0) - params.roi_margin
         roi_max = points[object_mask].max(axis=0) + params.roi_margin
-        # R_m is the objects' bounding box: points inside it are sampled, not the far background
-        object_mask = np.all((points >= roi_min) & (points <= roi_max), axis=1)
     else:
         roi_min = roi_max = np.zeros(3)
     counts["out"] = int(object_mask.sum())
     return Scene(points, object_mask, object_ids, plane, roi_min, roi_max, index, table_points, counts,
                  neighbours, neighbour_distances)
+
+
+def roi_index(points_world: np.ndarray, params: PreprocessParams) -> np.ndarray:
+    """Rows of ``points_world (n, 3)`` inside the region of interest box (all rows without one);
+    an InputError when none is."""
+    if params.roi_min is None:
+        return np.arange(len(points_world))
+    lo, hi = np.asarray(params.roi_min, float), np.asarray(params.roi_max, float)
+    index = np.flatnonzero(np.all((points_world >= lo) & (points_world <= hi), axis=1))
+    if len(index) == 0:
+        raise InputError("no point lies inside the region of interest box (check roi_min / roi_max and the frame)")
+    return index
+
+
+VIEWPOINT_HINT = "for a cloud in the world frame pass --viewpoint X Y Z (the camera position) or --camera-pose"
+MIN_TABLE_ELEVATION_DEG = 5.0  # a camera sees its table from at least this far above the table's plane
+MAX_BEHIND = 0.02  # share of the points a camera may hold behind itself (more than 90 degrees off its mean ray)
+VIEW_SAMPLE = 10_000  # points the viewpoint checks look at (evenly thinned): enough for a 2% share or a median
+FACE_RATIO = 2.0  # a 'table' less than this many times as wide as the widest object beyond it is its face
+
+
+def check_viewpoint(points_world: np.ndarray, camera_position_world: np.ndarray, plane: "Plane | None" = None,
+                    table_points_world: "np.ndarray | None" = None) -> None:
+    """Refuse, in one InputError line naming ``--viewpoint``, a viewpoint that cannot have seen the
+    single view ``points_world (n, 3)``: one with the points all around it (a cloud in the world
+    frame with no viewpoint, or a complete scan centred on its origin), or one in the table
+    ``plane``, which a camera there would see edge-on (``table_points_world (t, 3)``)."""
+    where = _where(camera_position_world)
+    rays = thinned(points_world, VIEW_SAMPLE) - camera_position_world
+    rays /= np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-12)
+    behind = float(np.mean(rays @ rays.mean(axis=0) <= 0))
+    if behind > MAX_BEHIND:
+        raise InputError(f"{100 * behind:.0f}% of the points lie behind the viewpoint {where}, more than 90 degrees "
+                         f"off its mean viewing direction: no camera there saw them; {VIEWPOINT_HINT}; for a "
+                         "complete scan of an object pass --no-table --complete")
+    if plane is None or table_points_world is None or not len(table_points_world):
+        return
+    height = abs(float(plane.height(camera_position_world[None])[0]))
+    table = thinned(table_points_world, VIEW_SAMPLE)
+    elevation = np.degrees(np.arcsin(min(1.0, np.median(height / np.linalg.norm(table - camera_position_world, axis=1)))))
+    if elevation < MIN_TABLE_ELEVATION_DEG:
+        raise InputError(f"the viewpoint {where} lies in the table plane ({1000 * height:.0f} mm from it, the table "
+                         f"seen {elevation:.1f} degrees from edge-on): no camera there saw the table; {VIEWPOINT_HINT}")
+
+
+def _refuse_objects_beyond(beyond: np.ndarray, n_objects: int, plane: "Plane", table_points: np.ndarray,
+                           camera_position_world, params: PreprocessParams) -> None:
+    """Refuse (InputError) a cloud whose objects stand on the plane's far side from the camera,
+    ``beyond (b, 3)``, with more points than the ``n_objects`` on its near side: either the 'table'
+    is a face of an object no wider than them (one object and no table), or the viewpoint is under
+    the table. A true view sees little beyond its table (its edge, the floor past it)."""
+    if len(beyond) < max(params.cluster_min_points, n_objects):  # the common case: nothing to look at
+        return
+    e1, e2, lo, hi = _footprint(table_points, plane)
+    uv = np.stack([beyond @ e1, beyond @ e2], axis=1)
+    beyond = beyond[np.all((uv >= lo) & (uv <= hi), axis=1)]  # only these can be objects on the far side
+    if len(beyond) < max(params.cluster_min_points, n_objects):
+        return
+    ids = _objects(beyond, Plane(-plane.normal, -plane.offset), table_points, params)
+    n_beyond = int((ids >= 0).sum())
+    if n_beyond <= n_objects:
+        return
+    counts = f"{n_beyond} object points vs {n_objects}"
+    table = _width(table_points, plane)
+    widest = max(_width(beyond[ids == i], plane) for i in range(int(ids.max()) + 1))
+    if table < FACE_RATIO * widest:
+        raise InputError(f"more objects lie behind the plane taken for the table than in front of it ({counts}), and "
+                         f"it is about as wide as the widest ({table:.2f} m vs {widest:.2f} m): it looks like a face "
+                         "of an object, not a table; for a cloud with no table pass --no-table (and --complete for a "
+                         f"complete scan); if the viewpoint {_where(camera_position_world)} is under the table, "
+                         "pass --viewpoint or --camera-pose")
+    raise InputError(f"more objects stand on the far side of the table plane from the viewpoint "
+                     f"{_where(camera_position_world)} than on its side ({counts}), as if it were under the table; "
+                     f"{VIEWPOINT_HINT}")
+
+
+def _width(points: np.ndarray, plane: "Plane") -> float:
+    """The larger of the extents (m, 2nd to 98th percentile) of ``points (n, 3)`` along the plane."""
+    e1, e2 = _plane_basis(plane.normal)
+    lo, hi = np.percentile(thinned(np.stack([points @ e1, points @ e2], axis=1)), [2, 98], axis=0)
+    return float(np.max(hi - lo))
+
+
+def _where(point) -> str:
+    return "(" + ", ".join(f"{v:.3g}" for v in point) + ")"
 
 
 def statistical_inliers(distances: np.ndarray, std_ratio: float) -> np.ndarray:
@@ -291,9 +377,7 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
     voxel_labels = np.asarray(pcd.cluster_dbscan(params.cluster_distance, 1))
     point_labels = voxel_labels[inverse]
 
-    e1, e2 = _plane_basis(plane.normal)
-    table_uv = thinned(np.stack([table_points @ e1, table_points @ e2], axis=1))
-    lo, hi = np.percentile(table_uv, 1, axis=0), np.percentile(table_uv, 99, axis=0)
+    e1, e2, lo, hi = _footprint(table_points, plane)
     height = plane.height(points)
     next_id = 0
     for label in np.unique(point_labels[point_labels >= 0]):
@@ -313,6 +397,14 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
         labels[members] = next_id
         next_id += 1
     return labels
+
+
+def _footprint(table_points: np.ndarray, plane: Plane) -> tuple:
+    """``(e1, e2, lo, hi)``: the plane's axes and the table's box along them (1st to 99th percentile
+    of ``table_points (t, 3)``), where an object's centre must lie."""
+    e1, e2 = _plane_basis(plane.normal)
+    table_uv = thinned(np.stack([table_points @ e1, table_points @ e2], axis=1))
+    return e1, e2, np.percentile(table_uv, 1, axis=0), np.percentile(table_uv, 99, axis=0)
 
 
 def _plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
