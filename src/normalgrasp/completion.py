@@ -31,13 +31,19 @@ class CompletionParams:
     and dense guesses only cost time.
     seen_radius : an added point this close (m) to a seen point of its object is dropped: that
     part of the surface was seen, and a guessed layer just behind it would take the far pad's
-    contact off the real surface."""
+    contact off the real surface.
+    edge_pixels : how many pixels a depth camera loses at an object's silhouette (mixed pixels
+    at a depth edge are filtered out, and surfaces seen at grazing incidence return nothing):
+    the object reaches that far beyond its outermost seen points, across the line of sight and
+    beyond its far edge. The pixel's size comes from the cloud's own spacing (see
+    :func:`angular_pitch`); 0 takes the seen points' extent as the object's."""
 
     method: str = "symmetry"
     free_space_margin: float = 0.01
     angular_bin: float = 0.005
     voxel: float = 0.003
     seen_radius: float = 0.006
+    edge_pixels: float = 2.0
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -48,7 +54,17 @@ class CompletionParams:
             raise ConfigError("completion.angular_bin must be > 0 rad and free_space_margin >= 0 m")
 
 
-def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSpace | None", params: CompletionParams):
+def angular_pitch(points_world, nearest_world, camera_world) -> float:
+    """The angle (rad) between neighbouring rays of a depth image: the median, over
+    ``points_world (n, 3)``, of the distance to the nearest other point ``nearest_world (n,)``
+    over the range from ``camera_world``. 0 when it cannot be told (no finite distance)."""
+    ranges = np.linalg.norm(points_world - camera_world, axis=1)
+    ok = np.isfinite(nearest_world) & (nearest_world > 0) & (ranges > 0)
+    return float(np.median(nearest_world[ok] / ranges[ok])) if ok.any() else 0.0
+
+
+def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSpace | None", params: CompletionParams,
+             pitch: float = 0.0):
     """Virtual points and normals ``(m, 3)`` completing each object of ``points_world``.
 
     object_ids : (n,) object of each point (-1: none). plane : the table plane (its normal is the
@@ -62,6 +78,12 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
     so far that a gap opens between the seen points and their turned copy (a long object lying
     across the view would otherwise get a phantom twin behind it, and grasps between the two).
     A far side guessed too far only widens the grasp; one guessed too near puts a finger inside.
+
+    pitch : the camera's angle between neighbouring pixels (rad, :func:`angular_pitch`). The
+    footprint is grown by ``edge_pixels`` of them at the object's range on each side across the
+    line of sight and beyond its far edge (there along the table: a pixel seen at elevation e
+    covers 1/sin(e) as much of a level top), because the camera loses the silhouette's last
+    pixels.
     """
     empty = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64))
     if params.method == "none" or plane is None or free_space is None or not (object_ids >= 0).any():
@@ -82,6 +104,11 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
         p, n = points_world[members], normals_world[members]
         uv = np.stack([p @ e1, p @ e2], axis=1)
         lo, hi = uv.min(axis=0), uv.max(axis=0)
+        if pitch > 0 and params.edge_pixels > 0:
+            sight = p.mean(axis=0) - free_space.camera
+            edge = params.edge_pixels * pitch * np.linalg.norm(sight)
+            elevation = max(np.arcsin(min(1.0, -(sight @ up) / np.linalg.norm(sight))), np.radians(20))
+            lo, hi = lo - [0.0, edge], hi + [edge / np.sin(elevation), edge]
         centre = 0.5 * (lo[0] + hi[0]) * e1 + 0.5 * (lo[1] + hi[1]) * e2
         m = n - 2 * (n - np.outer(n @ up, up))  # normals turned half a turn about the vertical
         # no deeper than wide, and no gap: the turned copy's nearest point may not lie beyond the

@@ -18,7 +18,7 @@ from .collision import (
     palm_occluded,
     within_cone,
 )
-from .completion import FreeSpace, complete
+from .completion import angular_pitch, FreeSpace, complete
 from .config import DetectorConfig
 from .contacts import STATUS, candidates_from_contacts, close_at_depths, close_fingers, close_one
 from .errors import InputError
@@ -39,6 +39,7 @@ MAX_EXTENT_M, MIN_EXTENT_M = 5.0, 0.005
 REJECTED_KEPT = 500
 POOL_BUDGET = 4096  # candidates checked for the robustness pool once top_k are found: bounds the collision time
 REJECTED_IN_JSON = 100  # the best rejected candidates written to grasps.json, for viewers
+_DEBUG = None
 VERDICTS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
             "hand hits points", "palm in occluded space")
 
@@ -319,8 +320,11 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     completion = config.completion
     single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
     free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, completion) if single_view else None
+    pitch = 0.0
+    if free_space is not None and scene.neighbour_distances is not None and scene.neighbour_distances.shape[1] > 1:
+        pitch = angular_pitch(points_world, scene.neighbour_distances[:, 1], cloud.camera_position_world)
     added, added_normals, added_ids = complete(points_world, normals_world, object_ids, scene.plane,
-                                       free_space, completion)
+                                               free_space, completion, pitch)
     n_seen = len(points_world)
     if len(added):
         points_world = np.ascontiguousarray(np.concatenate([points_world, added]))
@@ -418,6 +422,8 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         kept, kept_poses, checked = select(cands.scores, evaluate_fn, pool, unlike, config.ranking.top_k, POOL_BUDGET)
     if p.exhaustive:
         checked = np.arange(len(cands))
+    if _DEBUG is not None:
+        _DEBUG(dict(locals()))
     tally = np.bincount(verdict[checked], minlength=len(VERDICTS))
     n_free = int(tally[0])
     rep.stage("collision", len(checked), n_free, unchecked=int(len(cands) - len(checked)),
