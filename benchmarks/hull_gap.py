@@ -6,7 +6,9 @@ Samples the outer surface of the union of each object's V-HACD parts (the parts 
 collides with) and prints the share of it outside the scanned render mesh and how far out it
 lies (median, 90th percentile, maximum, mm). A camera that saw the render mesh would plan
 against a surface 1-2 mm inside the one the hand meets: why `normalgrasp sim` senses the parts
-(`--surface collision`, the default).
+(`--surface collision`, the default). The last column is the volume the parts fill over the
+render mesh's (Monte Carlo, 200,000 points in the bounding box): V-HACD fills thin walls (the
+plate's, the bowl's) to several times their thickness.
 """
 
 import argparse
@@ -24,8 +26,8 @@ def main(argv=None) -> int:
     import open3d as o3d
     import trimesh
 
-    print("| object | parts | outer surface outside the render mesh | median mm | p90 mm | max mm |")
-    print("|---|---|---|---|---|---|")
+    print("| object | parts | outer surface outside the render mesh | median mm | p90 mm | max mm | solid / render volume |")
+    print("|---|---|---|---|---|---|---|")
     for folder in list_objects(args.objects):
         obj = load_object(folder)
         union = seen_surface(obj, "collision")
@@ -36,8 +38,15 @@ def main(argv=None) -> int:
                             o3d.core.Tensor(np.asarray(obj.render.faces, np.uint32)))
         signed = scene.compute_signed_distance(o3d.core.Tensor(samples.astype(np.float32))).numpy()
         out = 1000 * signed[signed > 0]
+        lo, hi = union.bounds
+        probes = np.random.default_rng(0).uniform(lo, hi, (200_000, 3))
+        in_parts = np.zeros(len(probes), bool)
+        for normals, offsets in union.metadata["hulls"]:
+            in_parts |= np.max(probes @ normals.T - offsets, axis=1) < 0
+        in_render = scene.compute_signed_distance(o3d.core.Tensor(probes.astype(np.float32))).numpy() < 0
         print(f"| {obj.name} | {len(union.metadata['hulls'])} | {len(out) / len(signed):.0%} | "
-              f"{np.median(out):.1f} | {np.percentile(out, 90):.1f} | {out.max():.1f} |")
+              f"{np.median(out):.1f} | {np.percentile(out, 90):.1f} | {out.max():.1f} | "
+              f"{in_parts.sum() / max(1, in_render.sum()):.1f} |")
     return 0
 
 

@@ -170,9 +170,12 @@ def test_isotonic_recalibration_is_monotone_with_blocks_of_twenty_and_fixes_a_to
     knots_z, knots_p = np.asarray(model["isotonic"]["z"]), np.asarray(model["isotonic"]["p"])
     assert np.all(np.diff(knots_z) >= 0) and np.all(np.diff(knots_p) >= 0)
     z_block, p_block = confidence.isotonic(np.arange(55.0), np.r_[np.zeros(30), np.ones(25)])
-    assert p_block.tolist() == [pytest.approx(1 / 32), pytest.approx(26 / 27)]  # (s + 1) / (n + 2)
+    assert p_block.tolist() == [pytest.approx(1 / 32)] * 2 + [pytest.approx(26 / 27)] * 2  # (s + 1) / (n + 2)
+    assert z_block.tolist() == [0, 29, 30, 54]  # each step's first and last predictor
+    # flat across a step, a ramp only between steps: a grasp inside a step gets that step's rate
+    assert np.interp([5.0, 25.0, 31.0, 50.0], z_block, p_block) == pytest.approx([1 / 32, 1 / 32, 26 / 27, 26 / 27])
     z_block, p_block = confidence.isotonic(np.arange(45.0), np.r_[np.zeros(30), np.ones(15)])
-    assert p_block.tolist() == [pytest.approx(16 / 47)]  # 15 successes are too few for a step of their own
+    assert p_block.tolist() == [pytest.approx(16 / 47)] * 2  # 15 successes are too few for a step of their own
     grid = np.linspace(0, 1, 101)
     p = confidence.predict(grid, np.ones(101), np.zeros(101, bool), np.full(101, 0.05), np.full(101, 0.07), 0.1, model)
     assert np.all(np.diff(p) >= 0)

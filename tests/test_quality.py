@@ -215,3 +215,13 @@ def test_a_palm_sweeping_through_the_shadow_behind_a_box_is_rejected():
     assert len(result) and np.all(palm_occluded(result.grasps2world, g, seen, p) == 0.0)
     unchecked = detect(points, camera2world=camera2world, config=config.replace(collision={"palm_max_occluded": 1.0}))
     assert np.any(palm_occluded(unchecked.grasps2world, g, seen, p) > 0.0)
+
+
+def test_the_pixel_pitch_comes_from_the_cloud_spacing():
+    from normalgrasp.completion import angular_pitch
+    from normalgrasp.spatial import nearest_neighbours
+
+    points, _ = _box_view()  # rendered at fx = 525 px: neighbouring rays 1/525 rad apart
+    _, distances = nearest_neighbours(points, 2)
+    assert angular_pitch(points, distances[:, 1], np.zeros(3)) == pytest.approx(1 / 525, rel=0.15)
+    assert angular_pitch(points, np.full(len(points), np.inf), np.zeros(3)) == 0.0  # cannot be told

@@ -36,14 +36,17 @@ class CompletionParams:
     at a depth edge are filtered out, and surfaces seen at grazing incidence return nothing):
     the object reaches that far beyond its outermost seen points, across the line of sight and
     beyond its far edge. The pixel's size comes from the cloud's own spacing (see
-    :func:`angular_pitch`); 0 takes the seen points' extent as the object's."""
+    :func:`angular_pitch`); 0 (the default) takes the seen points' extent as the object's. 2 makes
+    the guessed far side 2-5 mm more accurate on the shared objects but, with the 5 mm of room a
+    guessed contact needs, loses more grasps near the opening than it saves
+    (``benchmarks/completion_error.py``, docs/method.md)."""
 
     method: str = "symmetry"
     free_space_margin: float = 0.01
     angular_bin: float = 0.005
     voxel: float = 0.003
     seen_radius: float = 0.006
-    edge_pixels: float = 2.0
+    edge_pixels: float = 0.0
 
     def __post_init__(self):
         from .errors import ConfigError

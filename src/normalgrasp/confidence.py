@@ -97,10 +97,10 @@ def fit(features: np.ndarray, successes, fitted_on=None, l2: float = L2) -> dict
 
 
 def isotonic(z: np.ndarray, y: np.ndarray, min_block: int = MIN_BLOCK) -> tuple:
-    """Knots ``(z (b,), p (b,))`` of the non-decreasing step fit of ``y`` on ``z`` (pool adjacent
+    """Knots ``(z (2b,), p (2b,))`` of the non-decreasing step fit of ``y`` on ``z`` (pool adjacent
     violators), each step holding at least ``min_block`` rows (smaller ones merged into a
     neighbour); ``p`` is each step's success rate with a uniform prior (never exactly 0 or 1),
-    ``z`` its mean predictor."""
+    given at the step's lowest and highest predictor ``z``."""
     order = np.argsort(z, kind="stable")
     blocks = [[float(y[i]), float(z[i]), 1] for i in order]  # [sum y, sum z, count]
     merged: list = []
@@ -115,7 +115,14 @@ def isotonic(z: np.ndarray, y: np.ndarray, min_block: int = MIN_BLOCK) -> tuple:
         merged[-1] = [merged[-1][k] + top[k] for k in range(3)]
     # each step's rate with a uniform prior ((s + 1) / (n + 2)): 0 of 20 is not a certainty
     rates = np.maximum.accumulate([(b[0] + 1.0) / (b[2] + 2.0) for b in merged])
-    return np.array([b[1] / b[2] for b in merged]), rates
+    # two knots per step, at its first and last predictor: flat across the step, a ramp only in
+    # the gap to the next (as scikit-learn's IsotonicRegression); knots at the steps' means
+    # ramped through a wide step and put its grasps up to 20 points under what they did
+    sorted_z = z[order]
+    ends = np.cumsum([b[2] for b in merged])
+    starts = ends - np.array([b[2] for b in merged])
+    knots_z = np.column_stack([sorted_z[starts], sorted_z[ends - 1]]).ravel()
+    return np.asarray(knots_z, float), np.repeat(rates, 2)
 
 
 def _newton(X: np.ndarray, y: np.ndarray, l2: float) -> tuple:

@@ -39,7 +39,6 @@ MAX_EXTENT_M, MIN_EXTENT_M = 5.0, 0.005
 REJECTED_KEPT = 500
 POOL_BUDGET = 4096  # candidates checked for the robustness pool once top_k are found: bounds the collision time
 REJECTED_IN_JSON = 100  # the best rejected candidates written to grasps.json, for viewers
-_DEBUG = None
 VERDICTS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
             "hand hits points", "palm in occluded space")
 
@@ -422,8 +421,6 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
         kept, kept_poses, checked = select(cands.scores, evaluate_fn, pool, unlike, config.ranking.top_k, POOL_BUDGET)
     if p.exhaustive:
         checked = np.arange(len(cands))
-    if _DEBUG is not None:
-        _DEBUG(dict(locals()))
     tally = np.bincount(verdict[checked], minlength=len(VERDICTS))
     n_free = int(tally[0])
     rep.stage("collision", len(checked), n_free, unchecked=int(len(cands) - len(checked)),
