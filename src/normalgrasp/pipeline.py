@@ -18,7 +18,7 @@ from .collision import (
     palm_occluded,
     within_cone,
 )
-from .completion import FreeSpace, complete
+from .completion import angular_pitch, FreeSpace, complete
 from .config import DetectorConfig
 from .contacts import STATUS, candidates_from_contacts, close_at_depths, close_fingers, close_one
 from .errors import InputError
@@ -329,8 +329,11 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     completion = config.completion
     single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
     free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, completion) if single_view else None
+    pitch = 0.0
+    if free_space is not None and scene.neighbour_distances is not None and scene.neighbour_distances.shape[1] > 1:
+        pitch = angular_pitch(points_world, scene.neighbour_distances[:, 1], cloud.camera_position_world)
     added, added_normals, added_ids = complete(points_world, normals_world, object_ids, scene.plane,
-                                       free_space, completion)
+                                               free_space, completion, pitch)
     n_seen = len(points_world)
     if len(added):
         points_world = np.ascontiguousarray(np.concatenate([points_world, added]))
