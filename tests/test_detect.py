@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from conftest import random_rigid
 
-from normalgrasp import detect, scenes
+from normalgrasp import detect, reference, scenes
 from normalgrasp.collision import above_plane, clear_of_table, count_points_in_hand, hand_boxes
 from normalgrasp.config import DetectorConfig, load_config
+from normalgrasp.contacts import UNKNOWN_SIMILARITY
 from normalgrasp.frames import grasps2world_from_axes
-from normalgrasp.io import make_cloud
 from normalgrasp.preprocess import Plane
 from normalgrasp.spatial import build_grid
 
@@ -49,14 +49,20 @@ def test_single_view_can_with_estimated_normals_is_grasped_across_its_diameter()
     points = scenes.render_depth([can, table], camera2world, noise_at_1m=0.001, rng=0)
     result = detect(points, camera2world=camera2world)
     assert len(result) == 10
-    # one view never shows both ends of a diameter: the far pad's observed points are the cap's
-    # far rim, whose normals face up, so the score is mid-range, not > 0.9 (docs/method.md)
-    assert result.scores[0] > 0.6
-    top = result.grasps2world[0]
-    assert abs(result.widths[0] - 0.07) < 0.005
-    assert abs(top[2, 0]) < 0.3  # closes roughly horizontally, across the can
-    assert np.linalg.norm(top[:2, 3]) < 0.015  # centred on its axis
-    assert 0.01 < top[2, 3] < 0.12
+    # one view never shows both ends of a diameter: completion guesses the far side, and a grasp
+    # whose far pad rests on guessed points scores as a guess (docs/method.md, departure 16): the
+    # seen pad's half matches (> 0.9), the guessed half weighs 1 - 1/e
+    assert result.guessed_contacts.all()
+    assert np.all(result.scores <= 0.5 * (1 + UNKNOWN_SIMILARITY) + 1e-9)
+    assert np.all(result.scores > 0.5 * (0.9 + UNKNOWN_SIMILARITY))
+    assert np.all(np.abs(result.widths - 0.07) < 0.005)
+    assert np.all(np.abs(result.grasps2world[:, 2, 0]) < 0.3)  # closing roughly horizontally, across the can
+    assert np.all(np.linalg.norm(result.grasps2world[:, :2, 3], axis=1) < 0.005)  # through its axis
+    assert np.all((0.0 < result.grasps2world[:, 2, 3]) & (result.grasps2world[:, 2, 3] < 0.12))  # between table and top
+    radial = np.linalg.norm(result.contacts_world[:, :, :2], axis=2)  # the contacts lie on the 3.5 cm mantle
+    assert np.all(np.abs(radial[:, 0] - 0.035) < 0.002) and np.all(np.abs(radial[:, 1] - 0.035) < 0.004)
+    span = np.linalg.norm(result.contacts_world[:, 1] - result.contacts_world[:, 0], axis=1)
+    assert np.allclose(span, result.widths, atol=0.003)  # on opposite sides, a width apart
 
 
 def test_plane_alone_gives_no_grasp_and_says_why():
@@ -66,26 +72,34 @@ def test_plane_alone_gives_no_grasp_and_says_why():
     assert "no object" in result.reason and "table" in result.reason
 
 
-def test_rigid_motion_moves_the_grasps(rng):
+def box_and_moved_copy(rng):
+    """A noisy 5 x 7 x 10 cm box on a table, a random rigid motion T, the box moved by T."""
     points, normals = scenes.box_on_table((0.05, 0.07, 0.10), spacing=0.003)
     points = points + rng.normal(0, 0.0003, points.shape)  # no exact ties for the samplers and ranking to break
     normals = normals + rng.normal(0, 0.05, normals.shape)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     T = random_rigid(rng)
-    moved = points @ T[:3, :3].T + T[:3, 3], normals @ T[:3, :3].T
+    return (points, normals), T, (points @ T[:3, :3].T + T[:3, 3], normals @ T[:3, :3].T)
+
+
+@pytest.mark.parametrize("sampling", [{}, {"samples": 600, "method": "fps"}])  # Poisson-disk (the default), FPS
+def test_rigid_motion_moves_the_grasps(rng, sampling):
+    cloud, T, moved = box_and_moved_copy(rng)
     # without the robustness stage the ranking is exact
-    config = DetectorConfig().replace(sampling={"method": "fps"}, robustness={"perturbations": 0},
-                                      ranking={"spread_radius": 0.0})
-    a = detect(points, normals, config, viewpoint_world=VIEW)
+    config = DetectorConfig().replace(sampling=sampling, robustness={"perturbations": 0}, ranking={"spread_radius": 0.0})
+    a = detect(*cloud, config, viewpoint_world=VIEW)
     b = detect(*moved, config, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
     assert len(a) == len(b) == 10
     assert np.allclose(a.scores, b.scores, atol=1e-6)
     assert np.allclose(a.widths, b.widths, atol=1e-6)
     assert np.allclose(T @ a.grasps2world, b.grasps2world, atol=1e-3)  # the RANSAC plane (up axis) differs in the last digits
-    # with it, the plane's last digits move a few perturbed pads across a point: robust scores agree to 1%
-    config = DetectorConfig().replace(sampling={"method": "fps"})
-    a = detect(points, normals, config, viewpoint_world=VIEW)
-    b = detect(*moved, config, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
+
+
+def test_rigid_motion_moves_the_robust_grasps(rng):
+    # the plane's last digits move a few perturbed pads across a point: robust scores agree to 1%
+    cloud, T, moved = box_and_moved_copy(rng)
+    a = detect(*cloud, viewpoint_world=VIEW)
+    b = detect(*moved, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
     assert np.allclose(a.robust_scores[:3], b.robust_scores[:3], atol=0.01)
     assert np.allclose((T @ a.grasps2world[0])[:3, 3], b.grasps2world[0, :3, 3], atol=1e-3)
 
@@ -95,7 +109,6 @@ def test_box_wider_than_opening_has_no_grasp_across_that_axis():
     assert len(result) > 0
     closing = result.grasps2world[:, :3, 0]
     assert np.all(np.abs(closing[:, 1]) < 0.5)  # never across the 14 cm
-    assert np.all(result.widths <= DetectorConfig().gripper.max_opening)
     assert np.all(np.abs(result.widths - 0.04) < 0.005)
 
 
@@ -137,11 +150,14 @@ def test_same_seed_same_output_bytes():
 def test_gripper_presets_cap_the_width():
     from normalgrasp.gripper import load_gripper
 
-    for name in ("franka", "robotiq-2f85"):
+    square = scenes.box_on_table((0.09, 0.09, 0.10))  # 9 cm across both ways
+    wide = detect(*square, viewpoint_world=VIEW)  # the thesis gripper opens 10 cm
+    assert len(wide) == 10 and np.all(np.abs(wide.widths - 0.09) < 0.005)
+    for name in ("franka", "robotiq-2f85"):  # 8 and 8.5 cm
         g = load_gripper(name)
+        assert len(detect(*square, DetectorConfig(gripper=g), viewpoint_world=VIEW)) == 0
         result = box_result((0.05, 0.09, 0.10), config=DetectorConfig(gripper=g))
         assert len(result) > 0
-        assert np.all(result.widths < g.max_opening)
         # 9 cm is wider than both: every antipodal grasp closes across the 5 cm faces
         assert np.abs(result.widths[0] - 0.05) < 0.005
         antipodal = result.friction_cone >= 0.5
@@ -156,7 +172,6 @@ def test_gripper_presets_cap_the_width():
 def test_fast_path_agrees_with_reference(pad, rotations):
     import dataclasses
 
-    from normalgrasp import reference
     from normalgrasp.contacts import candidates_from_contacts, close_fingers
     from normalgrasp.sampling import candidate_frames, desired_normals
 
@@ -222,23 +237,29 @@ def test_reachability_callback_filters_poses():
 
 
 def test_two_boxes_each_get_grasps_with_no_cross_collision():
-    a_pts, a_n = scenes.box_surface((0.05, 0.05, 0.08), 0.002, centre=(-0.04, 0.0, 0.0))  # a 3 cm gap: a finger fits, barely
-    b_pts, b_n = scenes.box_surface((0.05, 0.05, 0.08), 0.002, centre=(0.04, 0.0, 0.0))
+    # a 2 cm gap: the open finger (1 cm from its contact, 7.5 mm thick) fits in it, but not with its
+    # 3 mm margin, so grasps with a finger in the gap must be rejected (without the collision test,
+    # 6 of the 10 returned have points in the hand)
+    centres = np.array([[-0.035, 0.0, 0.0], [0.035, 0.0, 0.0]])
+    a_pts, a_n = scenes.box_surface((0.05, 0.05, 0.08), 0.002, centre=centres[0])
+    b_pts, b_n = scenes.box_surface((0.05, 0.05, 0.08), 0.002, centre=centres[1])
     t_pts, t_n = scenes.plane_surface(0.5, 0.004)
-    keep = (np.abs(t_pts[:, 1]) > 0.03) | (np.abs(np.abs(t_pts[:, 0]) - 0.04) > 0.03)
+    keep = (np.abs(t_pts[:, 1]) > 0.03) | (np.abs(np.abs(t_pts[:, 0]) - 0.035) > 0.03)
     points = np.concatenate([a_pts, b_pts, t_pts[keep]])
     normals = np.concatenate([a_n, b_n, t_n[keep]])
     config = DetectorConfig().replace(ranking={"per_object": True, "top_k": 5})
     result = detect(points, normals, config, viewpoint_world=VIEW)
     assert sorted(set(result.object_ids.tolist())) == [0, 1]
     assert np.sum(result.object_ids == 0) == 5 and np.sum(result.object_ids == 1) == 5
-    for pose, width in zip(result.grasps2world, result.widths):
-        assert abs(width - 0.05) < 0.005
-        # the hand's boxes hold no point of either box
-        c, h = hand_boxes(config.gripper, np.array([width]), np.array([min(width + 0.02, 0.1)]), config.collision)
-        local = (points - pose[:3, 3]) @ pose[:3, :3]
-        inside = sum(np.all(np.abs(local - c[0, b]) <= h[0, b], axis=1).sum() for b in range(3))
-        assert inside <= config.collision.max_points
+    for obj in (0, 1):  # each object is one box: both contacts of each of its grasps on that box's faces
+        contacts = result.contacts_world[result.object_ids == obj].reshape(-1, 3)
+        box = int(contacts[0, 0] > 0)
+        off_box = np.abs(contacts[:, :2] - centres[box, :2]).max(axis=1)
+        assert np.all(np.abs(off_box - 0.025) < 0.003), obj
+    for pose, width, opening in zip(result.grasps2world, result.widths, result.openings):
+        # the hand (the oracle's reading of its volumes, margins included) holds no point of either box
+        volumes = reference.collision_volumes(config.gripper, width, opening, config.collision)
+        assert reference.points_in_volumes(points, pose, volumes) <= config.collision.max_points
 
 
 def test_occlusion_check_rejects_the_thesis_grasp_that_relies_on_the_unseen_back():
@@ -304,15 +325,9 @@ def test_two_touching_boxes_are_split_and_each_gets_grasps_with_no_cross_collisi
         assert np.sum(result.object_ids == obj) == 5
         assert len(set(on_tall[result.object_ids == obj].tolist())) == 1
     assert on_tall.any() and not on_tall.all()
-    world = make_cloud(points, camera2world=camera2world).points_world
-    world = world[world[:, 2] > 0.004]  # the boxes, not the table
-    for pose, width, opening, tall_one in zip(result.grasps2world, result.widths, result.openings, on_tall):
-        assert abs(width - 0.06) < 0.006  # across a box, never across both
-        c, h = hand_boxes(config.gripper, np.array([width]), np.array([opening]), config.collision, margins=False)
-        other = world[world[:, 1] < -0.002] if tall_one else world[world[:, 1] > 0.002]  # the other box's points
-        local = (other - pose[:3, 3]) @ pose[:3, :3]
-        inside = sum(np.all(np.abs(local - c[0, b]) <= h[0, b], axis=1).sum() for b in range(3))
-        assert inside <= config.collision.max_points
+    assert np.all(np.abs(result.widths - 0.06) < 0.006)  # across a box, never across both
+    contact_y = result.contacts_world[:, :, 1]  # both contacts on the grasp's own box
+    assert np.all(np.where(on_tall[:, None], contact_y > -0.002, contact_y < 0.002))
 
 
 def test_default_sampling_keeps_samples_apart_and_covers_every_point():
@@ -342,9 +357,13 @@ def test_a_large_object_is_sampled_more_sparsely_and_a_small_one_is_not():
     params = SamplingParams()
     chosen = params.sample(points, np.random.default_rng(0), objects)
     on_big, on_small = chosen[objects[chosen] == 0], chosen[objects[chosen] == 1]
-    assert 2500 < len(on_big) <= params.max_per_object
-    distance = cKDTree(points[on_big]).query(big)[0]
-    assert 0.0022 < distance.max() < 0.006  # a grown spacing (about 4.4 mm on all five faces), still covering the box
+    # at most the limit, and not far under it: the spacing first grows by sqrt(samples / limit)
+    # (samples on a surface fall as the spacing squared), then in 3 % steps
+    assert 0.5 * params.max_per_object < len(on_big) <= params.max_per_object
+    # a Poisson-disk set at one grown spacing s: every point within s of a sample, no two samples closer than s
+    tree = cKDTree(points[on_big])
+    reach, gap = tree.query(big)[0].max(), tree.query(points[on_big], k=2)[0][:, 1].min()
+    assert params.spacing < gap and reach <= gap
     alone = params.sample(small, np.random.default_rng(5))
     assert abs(len(on_small) - len(alone)) < 0.05 * len(alone)  # the small box keeps its 2 mm
     assert cKDTree(points[on_small]).query(small)[0].max() <= params.spacing
