@@ -33,21 +33,60 @@ def check_fails(proc, out, *words):
     assert not out.exists()
 
 
-def test_detect_writes_grasps_and_a_table(box_file, tmp_path):
+def library_result(path):
+    """What the library finds on the cloud file ``path`` with the default configuration."""
+    from normalgrasp import detect, load_cloud
+
+    return detect(load_cloud(path))
+
+
+def box_widths_along(closing):
+    """The 5 x 7 cm box's thickness along each closing axis ``(n, 3)`` (its faces are normal to x and y)."""
+    along_x, along_y = np.abs(closing[:, 0]) > 0.99, np.abs(closing[:, 1]) > 0.99
+    assert np.all(along_x | along_y)
+    return np.where(along_x, 0.05, 0.07)
+
+
+def test_detect_writes_the_grasps_the_library_finds_and_a_table(box_file, tmp_path):
+    import json
+
     out = tmp_path / "grasps.json"
     proc = run("detect", box_file, "-o", out)
     assert proc.returncode == 0, proc.stderr
-    assert out.exists() and "rank" in proc.stdout
+    want = library_result(box_file)
+    grasps = json.loads(out.read_text())["grasps"]
+    assert len(grasps) == len(want) == 10
+    np.testing.assert_allclose([g["pose"] for g in grasps], want.grasps2world, atol=1e-8)
+    np.testing.assert_allclose([g["width"] for g in grasps], want.widths, atol=1e-8)
+    np.testing.assert_allclose([g["robust_score"] for g in grasps], want.robust_scores, atol=1e-8)
+    np.testing.assert_allclose([g["contacts"] for g in grasps], want.contacts_world, atol=1e-8)
+    np.testing.assert_allclose(want.widths, box_widths_along(want.grasps2world[:, :3, 0]), atol=0.005)
+    lines = proc.stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.split()[:2] == ["rank", "score"])
+    rows = [line.split() for line in lines[header + 1:header + 11]]
+    assert [int(r[0]) for r in rows] == list(range(1, 11))  # rank, score, band, robust, conf, width mm, x, y, z
+    np.testing.assert_allclose([float(r[1]) for r in rows], want.scores, atol=5e-4)
+    np.testing.assert_allclose([float(r[5].rstrip("*")) for r in rows], 1000 * want.widths, atol=0.05)
+    np.testing.assert_allclose([[float(v) for v in r[6:9]] for r in rows], want.grasps2world[:, :3, 3], atol=5e-4)
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith("10 grasps in ") and last.endswith(f"-> {out}")
 
 
 def test_graspnet_format(box_file, tmp_path):
     out = tmp_path / "grasps.npy"
     assert run("detect", box_file, "-o", out, "--format", "graspnet", "--quiet").returncode == 0
     array = np.load(out)
+    want = library_result(box_file)
+    np.testing.assert_allclose(array, want.to_graspnet(), atol=1e-12)
     assert array.shape == (10, 17)
+    # GraspNet's rotation columns: approach, closing, approach x closing; width, height (the pad's), depth (to the fingertips)
     R = array[:, 4:13].reshape(-1, 3, 3)
-    assert np.allclose(R @ R.transpose(0, 2, 1), np.eye(3), atol=1e-6)
-    assert np.all(np.abs(array[:, 1] - 0.05) < 0.005) or np.all(array[:, 1] < 0.1)
+    np.testing.assert_allclose(R[:, :, 0], want.grasps2world[:, :3, 2], atol=1e-12)
+    np.testing.assert_allclose(R[:, :, 1], want.grasps2world[:, :3, 0], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)
+    np.testing.assert_allclose(array[:, 1], box_widths_along(R[:, :, 1]), atol=0.005)
+    np.testing.assert_allclose(array[:, 2:4], np.tile([0.0175, 0.00875], (10, 1)), atol=1e-12)
+    np.testing.assert_allclose(array[:, 13:16], want.grasps2world[:, :3, 3], atol=1e-12)
 
 
 @pytest.mark.parametrize("content,words", [
@@ -64,12 +103,18 @@ def test_bad_text_clouds(tmp_path, content, words):
 
 
 def test_millimetre_cloud_suggests_units(box_file, tmp_path):
+    import json
+
     data = np.load(box_file)
-    mm = tmp_path / "mm.npy"
+    mm, metres = tmp_path / "mm.npy", tmp_path / "m.npy"
     np.save(mm, data[:, :3] * 1000)
+    np.save(metres, data[:, :3])
     out = tmp_path / "g.json"
     check_fails(run("detect", mm, "-o", out), out, "--units mm")
-    assert run("detect", mm, "-o", out, "--units", "mm", "--quiet").returncode == 0
+    proc = run("detect", mm, "-o", out, "--units", "mm", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    poses = [g["pose"] for g in json.loads(out.read_text())["grasps"]]
+    np.testing.assert_allclose(poses, library_result(metres).grasps2world, atol=1e-6)  # the grasps of the metre cloud
 
 
 def test_truncated_pcd(tmp_path):
@@ -220,8 +265,10 @@ def test_top_keeps_per_object_from_the_config_file(box_file, tmp_path, per_objec
     out = tmp_path / "g.json"
     proc = run("detect", box_file, "--config", config, "--top", 3, "-o", out, "--quiet")
     assert proc.returncode == 0, proc.stderr
-    ranking = json.loads(out.read_text())["meta"]["config"]["ranking"]
+    saved = json.loads(out.read_text())
+    ranking = saved["meta"]["config"]["ranking"]
     assert ranking["per_object"] is per_object and ranking["top_k"] == 3
+    assert len(saved["grasps"]) == 3  # one object: 3 grasps either way
 
 
 @pytest.fixture
