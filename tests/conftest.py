@@ -1,10 +1,11 @@
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
+SHARED = Path(os.environ.get("NORMALGRASP_SHARED") or ROOT.parent / "shared")  # the shared data, beside the checkout by default
 REAL = SHARED / "data" / "real"
 
 needs_shared = pytest.mark.skipif(not REAL.is_dir(), reason="../shared/data/real is absent (real captures are not shipped)")

@@ -1,20 +1,29 @@
-"""The real captures in ../shared/data/real: grasps on the object, never through the table."""
+"""The real captures in ../shared/data/real: grasps on the object, never through the table, and
+the CLI writes what the library finds."""
+
+import functools
 
 import numpy as np
 import pytest
 from conftest import REAL, needs_shared
+from scipy.spatial import cKDTree
 
-from normalgrasp import detect, load_cloud
-from normalgrasp.collision import boxes_world, hand_boxes
+from normalgrasp import detect, load_cloud, reference
 from normalgrasp.preprocess import Plane
-from normalgrasp.reference import box_corners
 
 CAPTURES = ["gpd/table_mug.pcd", "pcl/table_scene_mug_stereo_textured.pcd"] + [
     f"6dof_graspnet/{n}.npy" for n in ("blue_mug", "cheezit", "mustard", "sugar")
 ]
 
 
-def object_box(name, cloud):
+@functools.lru_cache(maxsize=None)
+def capture(name):
+    """``(cloud, result)``: a capture and what the library finds on it with the default configuration."""
+    cloud = load_cloud(REAL / name)
+    return cloud, detect(cloud)
+
+
+def object_box(name):
     """Bounding box of the object, from the capture's own segmentation where it has one."""
     if name.startswith("6dof_graspnet"):
         data = np.load(REAL / name, allow_pickle=True, encoding="latin1").item()
@@ -26,41 +35,48 @@ def object_box(name, cloud):
 @needs_shared
 @pytest.mark.parametrize("name", CAPTURES)
 def test_real_capture_gives_grasps_on_the_object(name):
-    cloud = load_cloud(REAL / name)
-    result = detect(cloud)
+    cloud, result = capture(name)
     assert len(result) >= 10, result.reason
     plane = Plane(np.array(result.plane[:3]), result.plane[3])
     centres = result.grasps2world[:, :3, 3]
     assert np.all(plane.height(centres) > 0.01)
-    lo, hi = object_box(name, cloud) or (None, None)
-    if lo is not None:
-        assert np.all((centres >= lo) & (centres <= hi)), "grasp centre outside the segmented object"
+    # on the object, not the table: both contacts more than 1 cm above the plane (the table's noise
+    # is below it), and the left pad's contact (where the sample was, a seen point) on the seen surface
+    assert np.all(plane.height(result.contacts_world.reshape(-1, 3)) > 0.01)
+    points_world = cloud.points_world[np.all(np.isfinite(cloud.points_world), axis=1)]
+    standing = points_world[plane.height(points_world) > 0.01]
+    assert np.all(cKDTree(standing).query(result.contacts_world[:, 0])[0] < 0.002)
+    box = object_box(name)
+    if box is not None:
+        assert np.all((centres >= box[0]) & (centres <= box[1])), "grasp centre outside the segmented object"
     else:  # no segmentation shipped: the centres sit on the one object above the table, within 15 cm of each other
         assert np.max(np.linalg.norm(centres - np.median(centres, axis=0), axis=1)) < 0.15
-    g = result.config.gripper
-    assert np.all((result.widths > 0) & (result.widths <= g.max_opening))
-    assert np.all(result.openings <= g.max_opening + 1e-9)
-    c, h = hand_boxes(g, result.widths, result.openings, result.config.collision, margins=False)
-    world = boxes_world(result.grasps2world, c)
-    for n in range(len(result)):
-        for b in range(c.shape[1]):
-            corners = box_corners(c[n, b], h[n, b]) @ result.grasps2world[n, :3, :3].T + result.grasps2world[n, :3, 3]
-            # the hand keeps its clearance from the table: 3 mm for the fingers, 5 mm for the palm
-            assert plane.height(corners).min() > result.config.collision.plane_clearance - 1e-6, "the hand nears the table"
-    assert world.shape == (len(result), 3, 3)
+    # the hand, as the oracle reads its volumes: clear of the table by its clearances (5 mm for the
+    # palm, 3 mm for the fingers), and holding at most 3 of the points standing on it (the capture's
+    # own points, outliers included; the detector counts its cleaned cloud inside the grown volumes)
+    g, p = result.config.gripper, result.config.collision
+    for T, width, opening in zip(result.grasps2world, result.widths, result.openings):
+        hand = reference.collision_volumes(g, width, opening, p, margins=False)
+        assert reference.clear_of_table(T, hand, plane, p), "the hand nears the table"
+        assert reference.points_in_volumes(standing, T, hand) <= p.max_points
 
 
 @needs_shared
 @pytest.mark.parametrize("name", CAPTURES)
-def test_cli_detect_reports_every_stage(name, tmp_path):
+def test_cli_detect_writes_what_the_library_finds_and_reports_every_stage(name, tmp_path):
     import json
 
     from normalgrasp.cli import main
 
     out = tmp_path / "g.json"
     assert main(["detect", str(REAL / name), "-o", str(out), "--quiet"]) == 0
-    meta = json.loads(out.read_text())["meta"]
-    stages = [s["stage"] for s in meta["stages"]]
-    assert stages == ["load", "preprocess", "normals", "segmentation", "completion", "sampling", "contacts", "collision",
-                      "robustness", "ranking"]
-    assert all(s["seconds"] >= 0 for s in meta["stages"])
+    saved = json.loads(out.read_text())
+    _, want = capture(name)
+    np.testing.assert_allclose([g["pose"] for g in saved["grasps"]], want.grasps2world, atol=1e-8)
+    np.testing.assert_allclose([g["width"] for g in saved["grasps"]], want.widths, atol=1e-8)
+    np.testing.assert_allclose([g["robust_score"] for g in saved["grasps"]], want.robust_scores, atol=1e-8)
+    stages = saved["meta"]["stages"]
+    assert [s["stage"] for s in stages] == ["load", "preprocess", "normals", "segmentation", "completion", "sampling",
+                                            "contacts", "collision", "robustness", "ranking"]
+    assert [(s["in"], s["out"]) for s in stages] == [(s["in"], s["out"]) for s in want.report]
+    assert stages[-1]["out"] == len(want) and stages[0]["in"] == len(load_cloud(REAL / name))
