@@ -9,6 +9,8 @@ import pytest
 mujoco = pytest.importorskip("mujoco", reason="the sim extra (mujoco) is not installed")
 trimesh = pytest.importorskip("trimesh", reason="the sim extra (trimesh) is not installed")
 
+from conftest import SHARED  # noqa: E402
+
 from normalgrasp.errors import ConfigError, InputError  # noqa: E402
 from normalgrasp.frames import grasps2world_from_axes  # noqa: E402
 from normalgrasp.gripper import GripperGeometry  # noqa: E402
@@ -16,7 +18,6 @@ from normalgrasp.sim.params import SimParams  # noqa: E402
 from normalgrasp.sim.scene import Scene, box_object, read_vhacd_parts  # noqa: E402
 from normalgrasp.sim.trial import REASONS, execute  # noqa: E402
 
-SHARED = Path(__file__).parents[1].parent / "shared"
 YCB = SHARED / "data" / "ycb"
 BOX = (0.05, 0.05, 0.10)  # m; narrower than the thesis gripper's 0.10 m opening
 SIDE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))  # closing across x, approach horizontal along +y
@@ -207,8 +208,19 @@ def test_two_ycb_objects_two_trials_end_to_end(tmp_path):
     from normalgrasp.sim.benchmark import run_benchmark
 
     results = run_benchmark(YCB, 2, "complete", 0, tmp_path, workers=2, objects=["004_sugar_box", "025_mug"])
-    assert results["summary"]["trials"] == 4
-    assert "| 025_mug |" in (tmp_path / "report.md").read_text()
+    trials = results["trials"]
+    assert results["summary"]["trials"] == 4 and sorted(t["object"] for t in trials) == ["004_sugar_box"] * 2 + ["025_mug"] * 2
+    assert all(t["planner_reason"] is None and len(t["attempts"]) == 1 for t in trials)  # a grasp on every complete cloud
+    # the sugar box (its mesh: 4.95 x 9.42 x 17.6 cm) is solved on complete clouds (10/10 in docs/benchmark.md):
+    # each trial lifts it, grasped across its 9.4 or its 5 cm, and the pads stop on the faces the detector found
+    for trial in (t for t in trials if t["object"] == "004_sugar_box"):
+        grasp = trial["attempts"][0]
+        assert trial["success"] and grasp["lift"] >= 0.045, trial
+        assert min(abs(grasp["width"] - 0.0942), abs(grasp["width"] - 0.0495)) < 0.005, grasp
+        assert abs(grasp["closed_opening"] - grasp["width"]) < 0.003, grasp  # stiff pads give about 1 mm each
+    report = (tmp_path / "report.md").read_text()
+    for name, row in results["summary"]["per_object"].items():  # the report's table is the results'
+        assert f"| {name} | {row['successes']}/{row['trials']} |" in report
     assert results["meta"]["objects"]["004_sugar_box"]["mass_source"] == "MANIFEST mass_kg_approx"
 
 

@@ -1,7 +1,6 @@
 """Clutter removal: piles of generated boxes, cleared by the detector; neighbour hits; determinism."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,6 +8,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco", reason="the sim extra (mujoco) is not installed")
 trimesh = pytest.importorskip("trimesh", reason="the sim extra (trimesh) is not installed")
 
+from conftest import SHARED  # noqa: E402
 from test_sim import grasp, write_box_objects  # noqa: E402
 
 from normalgrasp.cli import main  # noqa: E402
@@ -23,7 +23,7 @@ from normalgrasp.sim.scene import DROP_HEIGHT, REMOVED_PARK, Scene, box_object  
 from normalgrasp.sim.sensor import SensorParams  # noqa: E402
 from normalgrasp.sim.trial import REASONS, execute  # noqa: E402
 
-YCB = Path(__file__).parents[1].parent / "shared" / "data" / "ycb"
+YCB = SHARED / "data" / "ycb"
 BOX = (0.05, 0.05, 0.10)  # m, 5 cm across: inside the thesis gripper's 10 cm opening
 FROM_ABOVE = ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0))  # closing along x, approach down
 
@@ -169,9 +169,23 @@ def test_cli_clutter_mode_errors_are_one_line(tmp_path, capsys):
 
 @pytest.mark.skipif(not YCB.is_dir(), reason=f"YCB data not found at {YCB}")
 def test_one_ycb_pile_end_to_end(tmp_path):
+    from normalgrasp.sim.scene import load_object
+
     results = run_clutter(YCB, scenes=1, seed=0, out_dir=tmp_path, workers=1,
                           objects=["004_sugar_box", "013_apple", "025_mug", "077_rubiks_cube"])
-    s = results["summary"]
-    assert s["scenes"] == 1 and 3 <= len(results["scenes"][0]["objects"]) <= 4
-    assert s["attempts"] >= 1 and s["cleared"] <= s["objects"]
-    assert (tmp_path / "report.md").is_file()
+    s, scene = results["summary"], results["scenes"][0]
+    assert s["scenes"] == 1 and 3 <= len(scene["objects"]) <= 4
+    attempts = scene["attempts"]
+    assert len(attempts) >= 1 and all(a["target"] in scene["present"] for a in attempts)
+    for k, a in enumerate(attempts):  # a removed object is off the table: never a target again
+        assert a["target"] not in [b["target"] for b in attempts[:k] if b["success"]]
+    # the first grasp is planned on the pile as it settled: its centre lies on its target (within the
+    # target mesh's bounding box, moved to where it stands, and a pad's half height)
+    first = attempts[0]
+    mesh = load_object(YCB / first["target"]).render
+    standing = np.asarray(mesh.vertices) @ np.array(scene["objects2world"][first["target"]])[:3, :3].T
+    standing += np.array(scene["objects2world"][first["target"]])[:3, 3]
+    centre = np.array(first["grasp2world"])[:3, 3]
+    assert np.all((centre > standing.min(axis=0) - 0.009) & (centre < standing.max(axis=0) + 0.009)), first
+    report = (tmp_path / "report.md").read_text()
+    assert f"| {len(scene['cleared'])}/{len(scene['present'])} | {len(attempts)} | {s['successes']} |" in report
