@@ -141,9 +141,11 @@ def test_the_top_k_are_spread_over_the_object_and_say_how_far_apart():
             near = np.linalg.norm(centres[a] - centres[b]) < radius
             alike = abs(closing[a] @ closing[b]) >= np.cos(result.config.ranking.spread_angle)
             assert not (near and alike)
-    sep = result.separations
-    assert np.isinf(sep[0]) and np.all(np.isfinite(sep[1:])) and np.all(sep[1:] > 0)
-    assert result.to_dict()["grasps"][0]["separation"] is None
+    sep = result.separations  # the distance to the nearest better-ranked grasp centre
+    assert np.isinf(sep[0]) and result.to_dict()["grasps"][0]["separation"] is None
+    for a in range(1, len(result)):
+        assert sep[a] == pytest.approx(np.min(np.linalg.norm(centres[:a] - centres[a], axis=1)), abs=1e-12)
+        assert result.to_dict()["grasps"][a]["separation"] == pytest.approx(sep[a], abs=1e-9)
 
 
 def test_thesis_preset_turns_every_addition_off():
@@ -178,9 +180,15 @@ def test_detect_reports_contact_areas_and_gravity_levers():
     g = result.config.gripper
     assert result.contact_areas.shape == (len(result), 2)
     assert np.all(result.contact_areas > 0.3 * g.pad_width * g.pad_height)  # flat faces: most of each pad
-    assert np.all(result.gravity_levers < 0.06)  # within the box's half height of its centroid
-    grasp = result.to_dict()["grasps"][0]
-    assert len(grasp["contact_areas"]) == 2 and grasp["gravity_lever"] >= 0
+    # every grasp closes horizontally across the box, whose centroid is on its vertical axis (x = y = 0):
+    # gravity's lever about the contact axis is the grasp centre's horizontal offset across that axis
+    closing, centres = result.grasps2world[:, :3, 0], result.grasps2world[:, :3, 3]
+    assert np.all(np.abs(closing[:, 2]) < 1e-6)
+    across = np.abs(centres[:, 0] * closing[:, 1] - centres[:, 1] * closing[:, 0])
+    np.testing.assert_allclose(result.gravity_levers, across, atol=1e-3)
+    grasps = result.to_dict()["grasps"]
+    np.testing.assert_allclose([g["gravity_lever"] for g in grasps], result.gravity_levers, atol=1e-9)
+    np.testing.assert_allclose([g["contact_areas"] for g in grasps], result.contact_areas, atol=1e-9)
 
 
 def test_ranking_by_confidence_orders_by_the_calibrated_success_rate():

@@ -219,11 +219,23 @@ def test_view_cli_writes_html_and_png(grasps_file, tmp_path):
     html, png = tmp_path / "v.html", tmp_path / "v.png"
     proc = run("view", grasps_file, "--cloud", cloud_file, "-o", html, "--png", png)
     assert proc.returncode == 0, proc.stderr
-    assert html.stat().st_size > 10_000 and png.stat().st_size > 10_000
+    # the page holds the file's grasps, in rank order, and every point of the cloud
+    data = json.loads(re.search(r'id="ng-data">(.*?)</script>', html.read_text(), re.S).group(1))
+    saved = load_grasps_json(grasps_file)["grasps"]
+    assert [g["rank"] for g in data["grasps"]] == [g["rank"] for g in saved] == list(range(1, len(saved) + 1))
+    np.testing.assert_allclose([g["widthMm"] for g in data["grasps"]], [1000 * g["width"] for g in saved], atol=0.05)
+    np.testing.assert_allclose([g["score"] for g in data["grasps"]], [g["score"] for g in saved], atol=5e-5)
+    assert data["points"]["count"] == data["pointsTotal"] == len(points)
+    from matplotlib.image import imread
+
+    image = imread(png)[..., :3]
+    green = (image[..., 1] > image[..., 0] + 0.2) & (image[..., 1] > image[..., 2] + 0.2)
+    assert image.std() > 0.05 and green.mean() > 0.003  # not blank: the green band's hands are drawn
     proc = run("view", grasps_file, "-o", tmp_path / "grasps_only.html", "--quiet")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == ""
-    assert '"points":null' in (tmp_path / "grasps_only.html").read_text()
+    alone = json.loads(re.search(r'id="ng-data">(.*?)</script>', (tmp_path / "grasps_only.html").read_text(), re.S).group(1))
+    assert alone["points"] is None and len(alone["grasps"]) == len(saved)
 
 
 @pytest.mark.parametrize("content", [None, "{broken", '{"meta": {}}', '{"grasps": [{"pose": [1, 2]}]}'])
