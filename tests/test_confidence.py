@@ -119,8 +119,11 @@ def test_shipped_model_loads():
     model = confidence.load_model(missing_ok=True)
     if model is None:
         pytest.skip("no shipped model at normalgrasp/data/confidence.json")
+    assert model["grasps"] == sum(run["grasps"] for run in model["fitted_on"]) >= model["successes"]
+    # a green, robust grasp is likelier than the benchmark's average grasp to succeed, a weak one less likely
+    base_rate = model["successes"] / model["grasps"]
     p = confidence.predict([0.9, 0.3], [1.0, 0.2], [False, True], [0.04, 0.09], [0.05, 0.10], 0.10)
-    assert p.shape == (2,) and np.all((p > 0) & (p < 1))
+    assert p[0] > base_rate > p[1]
     assert np.all(np.diff(grid_predictions(None), axis=0) >= 0)
 
 
