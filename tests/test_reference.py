@@ -307,3 +307,34 @@ def test_the_score_of_matching_and_opposed_normals():
     assert reference.score(-facing, facing, closing) == pytest.approx(np.exp(-2.0))  # both facing away
     side = np.tile([[0.0, 1.0, 0.0]], (3, 1))  # perpendicular: exp(-1) on that pad
     assert reference.score(facing, side, closing) == pytest.approx(0.5 * (1 + np.exp(-1.0)))
+
+
+@pytest.mark.parametrize("rotations", [12, 7])
+def test_the_closing_kernel_is_the_oracle_on_random_clouds_and_grippers(rotations):
+    """Statuses (the same-contacts rule of the sweep included), contact widths and scores of every
+    (sample, rotation, width); square pads too, whose kernel closes a quarter of the footprints."""
+    from normalgrasp.contacts import candidates_from_contacts, close_fingers
+    from normalgrasp.sampling import SamplingParams, candidate_frames
+
+    rng = np.random.default_rng(8)
+    c = ContactParams()
+    for trial in range(4):
+        g = random_gripper(rng)
+        if trial % 2:
+            g = dataclasses.replace(g, pad_height=g.pad_width)
+        centres = rng.uniform(-0.05, 0.05, (5, 3))
+        points = (centres[:, None] + rng.normal(0, 0.012, (5, 400, 3))).reshape(-1, 3)
+        normals = rng.normal(size=points.shape)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        samples = points[rng.choice(len(points), 15, replace=False)]
+        x, u, v = candidate_frames(-normals[rng.choice(len(points), 15)], np.array([0.0, 0.0, 1.0]), rotations, rng)
+        widths = SamplingParams().resolved_widths(g.max_opening)
+        grid = build_grid(points, 0.01)
+        status, lo, hi, score, _, _, _ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, c, rotations)
+        want = reference.evaluate(points, normals, samples, x, u, v, widths, g, c, CollisionParams(), None, rotations)
+        assert np.array_equal(status.reshape(-1, len(widths)), want["status"]), trial
+        fast = candidates_from_contacts(status, lo, hi, score, samples, x, u, v, g, c, rotations)
+        assert len(fast) == len(want["widths"]) > 0
+        assert_allclose(fast.widths, want["widths"], atol=1e-12)
+        assert_allclose(fast.scores, want["scores"], atol=1e-9)
+        assert_allclose(fast.grasps2world, want["grasps2world"], atol=1e-12)
