@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("NORMALGRASP_SHARED") or ROOT.parent / "shared")  # the shared data, beside the checkout by default
+# the shared data: beside the checkout, or where NORMALGRASP_SHARED says (a git worktree has none beside it)
+SHARED = Path(os.environ.get("NORMALGRASP_SHARED") or ROOT.parent / "shared")
 REAL = SHARED / "data" / "real"
 
 needs_shared = pytest.mark.skipif(not REAL.is_dir(), reason="../shared/data/real is absent (real captures are not shipped)")

@@ -79,7 +79,8 @@ def test_graspnet_format(box_file, tmp_path):
     want = library_result(box_file)
     np.testing.assert_allclose(array, want.to_graspnet(), atol=1e-12)
     assert array.shape == (10, 17)
-    # GraspNet's rotation columns: approach, closing, approach x closing; width, height (the pad's), depth (to the fingertips)
+    # GraspNet's rotation columns: approach, closing, approach x closing; then width, height (the pad's) and
+    # depth (to the fingertips)
     R = array[:, 4:13].reshape(-1, 3, 3)
     np.testing.assert_allclose(R[:, :, 0], want.grasps2world[:, :3, 2], atol=1e-12)
     np.testing.assert_allclose(R[:, :, 1], want.grasps2world[:, :3, 0], atol=1e-12)

@@ -27,7 +27,8 @@ def random_gripper(rng) -> GripperGeometry:
     return GripperGeometry(name="random", max_opening=opening, pad_width=rng.uniform(0.01, 0.03),
                            pad_height=rng.uniform(0.01, 0.04), finger_thickness=t, finger_depth=rng.uniform(0.008, 0.03),
                            finger_length=rng.uniform(0.015, 0.06),
-                           palm_size=(opening + 2 * t + rng.uniform(0.0, 0.1), rng.uniform(0.03, 0.08), rng.uniform(0.04, 0.1)))
+                           palm_size=(opening + 2 * t + rng.uniform(0.0, 0.1), rng.uniform(0.03, 0.08),
+                                      rng.uniform(0.04, 0.1)))
 
 
 def random_params(rng) -> CollisionParams:
@@ -79,7 +80,8 @@ def test_the_five_boxes_of_the_thesis_gripper_and_production_agrees():
         assert_allclose(oracle[name][0], lo, atol=1e-12, err_msg=name)
         assert_allclose(oracle[name][1], hi, atol=1e-12, err_msg=name)
     rng = np.random.default_rng(0)
-    for g in [load_gripper(name) for name in ("thesis", "short", "franka", "robotiq-2f85")] + [random_gripper(rng) for _ in range(20)]:
+    presets = [load_gripper(name) for name in ("thesis", "short", "franka", "robotiq-2f85")]
+    for g in presets + [random_gripper(rng) for _ in range(20)]:
         opening = rng.uniform(0.0, g.max_opening)
         oracle = reference.parts(g, opening)
         for name, (centre, size) in g.boxes(opening).items():
@@ -153,7 +155,8 @@ def face_probes(box, rng, offset):
 def test_a_point_just_inside_each_face_of_each_volume_counts_and_just_outside_does_not(gripper):
     rng = np.random.default_rng(3)
     g = random_gripper(rng) if gripper == "random" else load_gripper(gripper)
-    for p in (CollisionParams(), CollisionParams(palm_margin=0.0, finger_margin=0.0, pad_back_margin=0.0), random_params(rng)):
+    no_margins = CollisionParams(palm_margin=0.0, finger_margin=0.0, pad_back_margin=0.0)
+    for p in (CollisionParams(), no_margins, random_params(rng)):
         width, opening = 0.04, min(0.065, g.max_opening)
         pose = random_poses(rng, 1)
         centres, halves = hand_boxes(g, np.array([width]), np.array([opening]), p)

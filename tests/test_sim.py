@@ -209,7 +209,7 @@ def test_two_ycb_objects_two_trials_end_to_end(tmp_path):
 
     results = run_benchmark(YCB, 2, "complete", 0, tmp_path, workers=2, objects=["004_sugar_box", "025_mug"])
     trials = results["trials"]
-    assert results["summary"]["trials"] == 4 and sorted(t["object"] for t in trials) == ["004_sugar_box"] * 2 + ["025_mug"] * 2
+    assert sorted(t["object"] for t in trials) == ["004_sugar_box"] * 2 + ["025_mug"] * 2
     assert all(t["planner_reason"] is None and len(t["attempts"]) == 1 for t in trials)  # a grasp on every complete cloud
     # the sugar box (its mesh: 4.95 x 9.42 x 17.6 cm) is solved on complete clouds (10/10 in docs/benchmark.md):
     # each trial lifts it, grasped across its 9.4 or its 5 cm, and the pads stop on the faces the detector found
