@@ -15,7 +15,7 @@ from pathlib import Path
 from .errors import NormalGraspError
 
 EXIT_NO_GRASP = 5
-SUFFIXES = {"json": ".json", "graspnet": ".npy"}  # what each --format writes
+SUFFIXES = {"json": (".json",), "graspnet": (".npy",), "moveit": (".yaml", ".yml", ".json")}  # what each --format writes
 
 
 class Progress:
@@ -39,10 +39,17 @@ class Progress:
 def _add_detect(sub):
     p = sub.add_parser("detect", help="detect grasps on a point cloud or depth image",
                        description="Detect ranked parallel-jaw grasps on INPUT and write them to a file.")
-    p.add_argument("input", help="cloud file: .ply .pcd .xyz .txt .npy .npz, or a depth .png/.npy with --intrinsics")
-    p.add_argument("-o", "--output", default=None, help="output file (default: grasps.json, grasps.npy with --format graspnet)")
-    p.add_argument("--format", choices=("json", "graspnet"), default="json",
-                   help="json (normalgrasp schema) or graspnet (GraspNet-1Billion GraspGroup .npy)")
+    p.add_argument("input", help="cloud file: .ply .pcd .xyz .txt .npy .npz, a depth .png/.npy with --intrinsics, "
+                                 "or a ROS bag (.bag, .mcap, .db3, a ROS 2 bag folder) with --topic")
+    p.add_argument("-o", "--output", default=None,
+                   help="output file (default: grasps.json; grasps.npy with --format graspnet, grasps.yaml with --format moveit)")
+    p.add_argument("--format", choices=tuple(SUFFIXES), default="json",
+                   help="json (normalgrasp schema), graspnet (GraspNet-1Billion GraspGroup .npy) or moveit "
+                        "(moveit_msgs/Grasp messages, .yaml or .json)")
+    p.add_argument("--topic", default=None, help="ROS bag input: the PointCloud2 or depth Image topic (default: the bag's only one)")
+    p.add_argument("--index", type=int, default=0, help="ROS bag input: which message of the topic, from 0 (default 0)")
+    p.add_argument("--frame-id", default=None,
+                   help="--format moveit: the frame of the poses (default: the bag message's frame_id without --camera-pose, else world)")
     p.add_argument("--gripper", default=None, help="preset (thesis, short, franka, robotiq-2f85) or a TOML file; default thesis")
     p.add_argument("--top", type=int, default=None, help="number of grasps to keep (default 10)")
     p.add_argument("--config", default=None, help="TOML file with per-stage parameters")
@@ -66,16 +73,19 @@ def _add_detect(sub):
 def run_detect(args) -> int:
     from .config import load_config
     from .errors import InputError
-    from .io import check_output, load_camera_pose, load_cloud, write_graspnet, write_json
+    from .io import check_output, load_camera_pose, write_graspnet, write_json
     from .pipeline import detect
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
-    output = args.output or f"grasps{SUFFIXES[args.format]}"
+    output = args.output or f"grasps{SUFFIXES[args.format][0]}"
     suffix = Path(output).suffix.lower()
-    if suffix and suffix != SUFFIXES[args.format]:
-        raise InputError(f"output '{output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
-                         f"(formats: {', '.join(f'{k} {v}' for k, v in SUFFIXES.items())})")
+    if (suffix or args.format == "moveit") and suffix not in SUFFIXES[args.format]:
+        formats = ", ".join(f"{k} {' '.join(v)}" for k, v in SUFFIXES.items())
+        raise InputError(f"output '{output}': --format {args.format} writes a {' or '.join(SUFFIXES[args.format])} file, "
+                         f"not {suffix or 'one without a suffix'} (formats: {formats})")
+    if args.index < 0:
+        raise _usage(f"--index must be >= 0, got {args.index}")
     for path in (output, args.html, args.png):
         if path is not None:
             check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
@@ -98,13 +108,17 @@ def run_detect(args) -> int:
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
     t0 = time.perf_counter()
-    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics)
+    cloud, frame_id = _load_input(args, camera2world)
     load_seconds = time.perf_counter() - t0
     result = detect(cloud, config=config, progress=progress)
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
     progress.close()
     if args.format == "graspnet":
         write_graspnet(result, output)
+    elif args.format == "moveit":
+        from .moveit import write_moveit
+
+        write_moveit(result, output, args.frame_id or (frame_id if camera2world is None else None) or "world")
     else:
         write_json(result, output)
     if args.html or args.png:
@@ -114,12 +128,29 @@ def run_detect(args) -> int:
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
     elif not args.quiet:
+        if frame_id is not None:
+            print(f"input frame_id '{frame_id}': the grasps are in "
+                  + ("that frame" if camera2world is None else "the world frame of --camera-pose"))
         print(result.table())
         print(f"{len(result)} grasps in {result.seconds:.2f} s -> {output}")
     if not len(result):
         print(f"normalgrasp: no grasp found: {result.reason}", file=sys.stderr)
         return EXIT_NO_GRASP
     return 0
+
+
+def _load_input(args, camera2world):
+    """``(Cloud, frame_id)``: a ROS bag message (frame_id from its header) or a cloud file (frame_id None)."""
+    from .io import load_cloud
+    from .rosbag import is_bag, load_bag
+
+    if is_bag(args.input):
+        cloud, message = load_bag(args.input, args.topic, args.index, args.units, camera2world, args.intrinsics)
+        return cloud, message.frame_id
+    if args.topic is not None or args.index:
+        raise _usage(f"--topic and --index are for ROS bag inputs (.bag, .mcap, .db3 or a ROS 2 bag folder), "
+                     f"not '{args.input}'")
+    return load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics), None
 
 
 def _add_demo(sub):

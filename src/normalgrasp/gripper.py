@@ -15,6 +15,19 @@ palm            (0, 0, -(pad_height/2 + L + palm_z/2))       palm_size
 
 with ``t = finger_thickness`` and ``L = finger_length``. The pads are the fingertips;
 the finger bodies join them to the palm.
+
+Three optional fields tell a robot how to execute a grasp (:mod:`normalgrasp.moveit`); a
+gripper file may leave them out, and only the MoveIt export reads them:
+
+* ``tcp_offset = [x, y, z, roll, pitch, yaw]`` (metres, radians; URDF's fixed-axis
+  roll-pitch-yaw): the pose of normalgrasp's grasp frame in the frame of the end-effector's
+  parent link (the flange link MoveIt calls ``parent_link``), so that
+  ``link2world = gripper2world @ inv(tcp_offset)``. Default: all zeros (the grasp frame itself).
+* ``finger_joints = ["joint", ...]``: the hand's joint names for the pre-grasp and grasp
+  postures. Default: none (postures without joints).
+* ``finger_joint_map = [[width, q1, q2, ...], ...]``: the joint positions at each opening
+  between the pads (m), one row per opening, widths increasing from 0 to at least
+  ``max_opening``; positions in between are interpolated linearly. Needed with ``finger_joints``.
 """
 
 from __future__ import annotations
@@ -30,6 +43,7 @@ import numpy as np
 from .errors import ConfigError
 
 PRESETS = ("thesis", "short", "franka", "robotiq-2f85")
+OPTIONAL = ("tcp_offset", "finger_joints", "finger_joint_map")  # fields a gripper file may leave out
 
 
 @dataclass(frozen=True)
@@ -50,6 +64,12 @@ class GripperGeometry:
         Length of a finger body along z, from the pad back to the palm.
     palm_size : (3,) float
         Size of the palm box along x, y, z.
+    tcp_offset : (6,) float
+        Pose of the grasp frame in the end-effector parent link: x, y, z (m), roll, pitch, yaw (rad).
+    finger_joints : tuple of str
+        The hand's joint names; empty for none.
+    finger_joint_map : ((m, 1 + len(finger_joints)) float
+        Rows of (opening between the pads in m, joint positions); see the module docstring.
     """
 
     name: str = "thesis"
@@ -60,12 +80,15 @@ class GripperGeometry:
     finger_depth: float = 0.0175
     finger_length: float = 0.0475
     palm_size: tuple = (0.21, 0.04, 0.08)
+    tcp_offset: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    finger_joints: "tuple[str, ...]" = ()
+    finger_joint_map: "tuple[tuple[float, ...], ...]" = ()
 
     def __post_init__(self):
         palm = tuple(float(v) for v in np.ravel(self.palm_size))
         object.__setattr__(self, "palm_size", palm)
         for field in dataclasses.fields(self):
-            if field.name in ("name", "palm_size"):
+            if field.name in ("name", "palm_size") + OPTIONAL:
                 continue
             value = getattr(self, field.name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
@@ -79,6 +102,50 @@ class GripperGeometry:
                 f"gripper field 'palm_size' x = {palm[0]} m must span the open fingers "
                 f"(max_opening + 2 finger_thickness = {self.max_opening + 2 * self.finger_thickness:.4f} m)"
             )
+        self._check_robot_fields()
+
+    def _check_robot_fields(self):
+        """tcp_offset, finger_joints and finger_joint_map: types, lengths, a map that spans the stroke."""
+        offset = self.tcp_offset
+        if not isinstance(offset, (list, tuple)) or len(offset) != 6 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in offset):
+            raise ConfigError(f"gripper field 'tcp_offset' must be six numbers [x, y, z, roll, pitch, yaw] (m, rad), "
+                              f"got {offset!r}")
+        if max(abs(v) for v in offset[:3]) > 1.0:
+            raise ConfigError(f"gripper field 'tcp_offset' translation {list(offset[:3])} is over 1 m; lengths are in metres")
+        object.__setattr__(self, "tcp_offset", tuple(float(v) for v in offset))
+        joints = self.finger_joints
+        if not isinstance(joints, (list, tuple)) or not all(isinstance(j, str) and j.strip() for j in joints) \
+                or len(set(joints)) != len(joints):
+            raise ConfigError(f"gripper field 'finger_joints' must be a list of distinct joint names, got {joints!r}")
+        object.__setattr__(self, "finger_joints", tuple(joints))
+        rows = self.finger_joint_map
+        if not joints and not rows:
+            return
+        if not joints or not rows:
+            raise ConfigError("gripper fields 'finger_joints' and 'finger_joint_map' go together: give both or neither")
+        width = 1 + len(joints)
+        if not isinstance(rows, (list, tuple)) or len(rows) < 2 or not all(
+                isinstance(r, (list, tuple)) and len(r) == width and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in r)
+                for r in rows):
+            raise ConfigError(f"gripper field 'finger_joint_map' must be at least two rows [opening, "
+                              f"{', '.join(joints)}] of {width} numbers, got {rows!r}")
+        table = tuple(tuple(float(v) for v in r) for r in rows)
+        openings = [r[0] for r in table]
+        if any(b <= a for a, b in zip(openings, openings[1:])) or openings[0] > 0 or openings[-1] < self.max_opening:
+            raise ConfigError(f"gripper field 'finger_joint_map': the openings {openings} must increase from 0 to at "
+                              f"least max_opening = {self.max_opening} m")
+        object.__setattr__(self, "finger_joint_map", table)
+
+    def joint_positions(self, openings) -> np.ndarray:
+        """``(k, len(finger_joints))`` joint positions at ``openings (k,)`` m, from ``finger_joint_map``."""
+        openings = np.atleast_1d(np.asarray(openings, dtype=float))
+        if not self.finger_joints:
+            return np.zeros((len(openings), 0))
+        table = np.array(self.finger_joint_map)
+        return np.stack([np.interp(openings, table[:, 0], table[:, 1 + j]) for j in range(len(self.finger_joints))],
+                        axis=1)
 
     @property
     def fingertip_z(self) -> float:
@@ -106,14 +173,17 @@ class GripperGeometry:
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        d["palm_size"] = list(self.palm_size)
+        for name in ("palm_size", "tcp_offset", "finger_joints"):
+            d[name] = list(d[name])
+        d["finger_joint_map"] = [list(row) for row in self.finger_joint_map]
         return d
 
 
 def load_gripper(spec: "str | Path | GripperGeometry | None" = None) -> GripperGeometry:
     """A gripper from a preset name (``thesis``, ``short``, ``franka``, ``robotiq-2f85``) or a TOML file.
 
-    The TOML file holds every field of :class:`GripperGeometry` at top level (metres).
+    The TOML file holds every field of :class:`GripperGeometry` at top level (metres); the
+    optional ones (:data:`OPTIONAL`) may be left out.
     """
     if spec is None:
         spec = "thesis"
@@ -140,13 +210,14 @@ def gripper_from_toml(text: str, source: str) -> GripperGeometry:
 
 
 def gripper_from_dict(data: dict, where: str) -> GripperGeometry:
-    """A gripper from every field of :class:`GripperGeometry`; unknown or missing fields and
-    values of the wrong type are refused by name (in a message starting with ``where``), so no
-    field silently takes the thesis gripper's value."""
+    """A gripper from every field of :class:`GripperGeometry` (the :data:`OPTIONAL` ones may be
+    left out: they take their documented defaults); unknown or missing fields and values of the
+    wrong type are refused by name (in a message starting with ``where``), so no geometry field
+    silently takes the thesis gripper's value."""
     from .config import checked
 
     values = checked(GripperGeometry, data, where)
-    missing = [f.name for f in dataclasses.fields(GripperGeometry) if f.name not in values]
+    missing = [f.name for f in dataclasses.fields(GripperGeometry) if f.name not in values and f.name not in OPTIONAL]
     if missing:
         raise ConfigError(f"{where}: fields missing: {', '.join(missing)} (a gripper gives every field)")
     return GripperGeometry(**values)
