@@ -11,13 +11,14 @@ __version__ = "0.1.0"
 
 __all__ = [
     "detect", "GraspResult", "DetectorConfig", "load_config", "GripperGeometry", "load_gripper",
-    "load_cloud", "make_cloud", "Cloud", "write_json", "write_graspnet", "NormalGraspError",
+    "load_cloud", "make_cloud", "Cloud", "write_json", "write_graspnet", "NormalGraspError", "Client",
 ]
 
 _LAZY = {
     "detect": "pipeline", "GraspResult": "pipeline", "DetectorConfig": "config", "load_config": "config",
     "GripperGeometry": "gripper", "load_gripper": "gripper", "load_cloud": "io", "make_cloud": "io",
     "Cloud": "io", "write_json": "io", "write_graspnet": "io", "NormalGraspError": "errors",
+    "Client": "client",
 }
 
 

@@ -955,3 +955,8 @@ def lzf_decompress(data, out):
                 out[o + t] = out[ref + t]
             o += length
     return o
+
+
+from .warmup import announce_if_cold  # noqa: E402  (after the kernels it inspects)
+
+announce_if_cold(close_fingers)

@@ -1,4 +1,4 @@
-"""The command line: ``normalgrasp detect | view | sim``.
+"""The command line: ``normalgrasp detect | demo | fuse | view | sim | serve | warmup``.
 
 Every error a user can cause ends in one line on stderr and a non-zero exit code
 (``--debug`` shows the traceback); outputs are written atomically or not at all.
@@ -240,6 +240,22 @@ def run_fuse(args) -> int:
     return 0
 
 
+def _add_warmup(sub):
+    p = sub.add_parser("warmup", help="compile the numba kernels once, into numba's cache (scripts/setup.sh runs it)",
+                       description="Run every compiled kernel once on synthetic scenes, so that the first detect "
+                                   "after installing loads them from numba's cache instead of compiling them.")
+    p.set_defaults(run=run_warmup)
+
+
+def run_warmup(args) -> int:
+    from .warmup import warmup
+
+    report = warmup()
+    if not args.quiet:
+        print(f"kernels compiled and cached in {report['seconds']:.1f} s")
+    return 0
+
+
 def _add_plugin(sub, name: str, module: str, extra: str, help_text: str):
     """A subcommand whose implementation lives in an optional subpackage with
     ``add_arguments(parser)`` and ``run(args) -> int``."""
@@ -287,6 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_fuse(sub)
     _add_plugin(sub, "view", "normalgrasp.viz.cli", "viz", "view grasps.json as an interactive HTML page or a PNG")
     _add_plugin(sub, "sim", "normalgrasp.sim.cli", "sim", "execute grasps in MuJoCo and measure success")
+    _add_plugin(sub, "serve", "normalgrasp.serve", "serve", "serve grasp detection over HTTP (FastAPI), warm, for a robot")
+    _add_warmup(sub)
     return parser
 
 

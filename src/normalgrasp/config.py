@@ -145,6 +145,25 @@ def parse_toml(text: str, source: str) -> dict:
         raise ConfigError(f"{source}: not valid TOML ({exc})") from None
 
 
+def apply(config: DetectorConfig, data, where: str) -> DetectorConfig:
+    """``config`` with the tables of ``data`` applied: what a configuration file holds (one table per
+    stage, a ``gripper`` table with every field, a ``seed``), as a dict; ``DetectorConfig.to_dict()``
+    is one. Unknown sections are refused in one line starting with ``where``."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where} must be a table of sections, got {data!r}"[:200])
+    unknown = sorted(set(data) - set(STAGES) - {"gripper", "seed"})
+    if unknown:
+        raise ConfigError(f"{where}: unknown section '{unknown[0]}' (known: {', '.join(sorted(STAGES))}, gripper, seed)")
+    for name, values in data.items():
+        if name == "seed":
+            config = dataclasses.replace(config, seed=values)
+        elif name == "gripper":
+            config = dataclasses.replace(config, gripper=gripper_from_dict(values, "config [gripper]"))
+        else:
+            config = config.replace(**{name: values})
+    return config
+
+
 PRESETS = ("thesis",)  # configurations shipped with the package (normalgrasp/configs/NAME.toml)
 
 
@@ -162,17 +181,7 @@ def load_config(path: "str | Path | None" = None, gripper=None, **overrides) -> 
             if not path.is_file():
                 raise ConfigError(f"config file '{path}' not found (presets: {', '.join(PRESETS)})")
             text = read_toml_text(path)
-        data = parse_toml(text, str(path))
-        unknown = sorted(set(data) - set(STAGES) - {"gripper", "seed"})
-        if unknown:
-            raise ConfigError(f"{path}: unknown section '{unknown[0]}' (known: {', '.join(sorted(STAGES))}, gripper, seed)")
-        for name, values in data.items():
-            if name == "seed":
-                config = dataclasses.replace(config, seed=values)
-            elif name == "gripper":
-                config = dataclasses.replace(config, gripper=gripper_from_dict(values, "config [gripper]"))
-            else:
-                config = config.replace(**{name: values})
+        config = apply(config, parse_toml(text, str(path)), str(path))
     if gripper is not None:
         config = dataclasses.replace(config, gripper=load_gripper(gripper))
     seed = overrides.pop("seed", None)

@@ -179,6 +179,40 @@ class GraspResult:
             },
         }
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "GraspResult":
+        """The result a :meth:`to_dict` document (schema ``normalgrasp.grasps/1``) describes: what
+        :class:`normalgrasp.Client` returns from the service's JSON. Numbers carry the document's
+        9 decimals; the rejected candidates keep their poses, openings, scores and reasons."""
+        from .config import apply
+
+        if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+            raise InputError(f"not a {SCHEMA} document (schema: {data.get('schema') if isinstance(data, dict) else None!r})")
+        grasps, meta = data["grasps"], data["meta"]
+
+        def column(key, shape, missing=np.nan):
+            values = [missing if g[key] is None else g[key] for g in grasps]
+            return np.array(values, dtype=float).reshape((len(grasps),) + shape)
+
+        rejected = data.get("rejected", [])
+        camera = meta.get("camera_position")
+        return cls(
+            grasps2world=column("pose", (4, 4)), widths=column("width", ()), openings=column("opening", ()),
+            scores=column("score", ()), contacts_world=column("contacts", (2, 3)),
+            object_ids=np.array([g["object_id"] for g in grasps], dtype=np.int64), reason=data["reason"],
+            report=meta["stages"], config=apply(DetectorConfig(), meta["config"], "meta.config"), source=meta["input"],
+            plane=meta["table_plane"], camera_position_world=None if camera is None else np.array(camera, dtype=float),
+            rejected={"grasps2world": np.array([r["pose"] for r in rejected], dtype=float).reshape(-1, 4, 4),
+                      "openings": np.array([r["opening"] for r in rejected], dtype=float),
+                      "scores": np.array([r["score"] for r in rejected], dtype=float),
+                      "reasons": [r["reason"] for r in rejected]},
+            robustness=column("robustness", ()), robust_scores=column("robust_score", ()),
+            guessed_contacts=np.array([g["guessed_contacts"] for g in grasps], dtype=bool),
+            friction_cone=column("friction_cone", ()),
+            contact_areas=np.array([[np.nan if a is None else a for a in g["contact_areas"]] for g in grasps],
+                                   dtype=float).reshape(-1, 2),
+            gravity_levers=column("gravity_lever", ()))
+
     def to_graspnet(self) -> np.ndarray:
         """GraspNet-1Billion ``GraspGroup`` array ``(k, 17)``: score, width, height, depth,
         rotation (row-major, columns approach, closing, approach x closing), translation, object id.
