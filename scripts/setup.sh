@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Set up a virtual environment in .venv with normalgrasp and the given extras (default: sim,viz).
+# Set up a virtual environment in .venv with normalgrasp and the given extras (default: sim,viz),
+# then compile the numba kernels once (normalgrasp warmup), so that the first detect does not.
 # Installs Open3D's system library (libusb-1.0-0) on Debian/Ubuntu when it is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,3 +12,4 @@ fi
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip >/dev/null
 .venv/bin/python -m pip install -q -e ".[${extras}]"
+.venv/bin/normalgrasp warmup

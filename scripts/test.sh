@@ -3,7 +3,7 @@
 # Installs Debian's chromium and chromium-driver for the browser test when apt is available.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh dev,sim,viz
+bash scripts/setup.sh dev,sim,viz,serve,ros
 if command -v apt-get >/dev/null && [ "$(id -u)" = 0 ] && ! command -v chromedriver >/dev/null; then
   apt-get install -y -qq chromium chromium-driver >/dev/null 2>&1 || echo "chromium not installed: the browser test will skip"
 fi

@@ -98,6 +98,10 @@ class Client:
             if kind is not None:
                 raise kind(message) from None
             raise ServiceError(exc.code, message) from None
-        except urllib.error.URLError as exc:
-            raise ServiceError(0, f"cannot reach {self.url} ({exc.reason})") from None
+        except (urllib.error.URLError, ConnectionError) as exc:
+            reason = getattr(exc, "reason", exc)
+            if isinstance(reason, ConnectionError) and data is not None:  # refused while the body was being sent
+                raise ServiceError(0, f"{self.url} closed the connection during a {len(data)}-byte request (a body over "
+                                      f"its --max-bytes is refused: /v1/info lists the limits)") from None
+            raise ServiceError(0, f"cannot reach {self.url} ({reason})") from None
 
