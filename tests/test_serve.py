@@ -238,7 +238,9 @@ def test_a_slow_body_gets_408_and_the_server_answers_meanwhile(server):
         s.sendall(b"POST /v1/detect HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n{")
         t0 = time.perf_counter()
         assert server.healthy()  # while this client is stalled
-        reply = s.recv(4096)
+        reply = b""
+        while chunk := s.recv(4096):  # the server closes after its answer
+            reply += chunk
         assert reply.startswith(b"HTTP/1.1 408") and b"not received within 2 s" in reply, reply
         assert 1.5 < time.perf_counter() - t0 < 20
     assert server.healthy()

@@ -17,7 +17,8 @@ time. A worker that exceeds ``--timeout`` is killed and replaced (504), one that
 replaced (500); the HTTP process and the other workers carry on either way. Requests beyond
 the workers wait in a queue of ``--queue``; one more gets 503 at once.
 
-Limits (the service does not trust its input): a request body of at most ``--max-bytes``
+Limits (the service does not trust its input): at most workers + queue + 32 connections
+(uvicorn answers 503 past them), a request body of at most ``--max-bytes``
 (413), received within ``--read-timeout`` s (408) after headers received within
 ``--header-timeout`` s (the connection is closed: slow-loris clients), a content type of
 ``application/json`` (415), at most ``--max-points`` points in the cloud (422, as every other
@@ -35,6 +36,7 @@ from pathlib import Path
 from .errors import ConfigError, InputError, NormalGraspError
 
 FORMATS = ("ply", "pcd", "xyz", "txt", "pts", "npy", "npz", "png")
+CONNECTIONS_SPARE = 32  # connections beyond workers + queue (health checks, refusals); past them uvicorn answers 503
 ERROR_KINDS = {"InputError": 422, "ConfigError": 422}
 
 
@@ -92,7 +94,8 @@ def run(args) -> int:
                 print(ready, file=sys.stderr, flush=True)
 
     config = uvicorn.Config(app, http=protocol(settings.header_timeout), log_level="warning", access_log=False,
-                            timeout_keep_alive=5, timeout_graceful_shutdown=5)
+                            timeout_keep_alive=5, timeout_graceful_shutdown=5,
+                            limit_concurrency=settings.workers + settings.queue + CONNECTIONS_SPARE)
     Server(config).run(sockets=[sock])
     return 0
 
@@ -555,7 +558,14 @@ def worker_main(conn, threads: int, max_points: int, gripper, config) -> None:
             job = conn.recv()
         except (EOFError, OSError):
             return
-        conn.send(run_job(job))
+        try:
+            reply = run_job(job)
+        except Exception as exc:  # a bug, not the request's fault: reported, and the worker stays up
+            import traceback
+
+            traceback.print_exc()
+            reply = ("error", "InternalError", f"internal error: {type(exc).__name__}: {str(exc)[:200]}")
+        conn.send(reply)
 
 
 def run_job(job: dict):
