@@ -121,6 +121,7 @@ class GripperGeometry:
         object.__setattr__(self, "finger_joints", tuple(joints))
         rows = self.finger_joint_map
         if not joints and not rows:
+            object.__setattr__(self, "finger_joint_map", ())
             return
         if not joints or not rows:
             raise ConfigError("gripper fields 'finger_joints' and 'finger_joint_map' go together: give both or neither")

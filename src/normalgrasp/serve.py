@@ -225,6 +225,8 @@ def create_app(settings: Settings):
                                                              "max_bytes", "max_points")}}
 
     @app.post("/v1/detect", summary="Detect grasps on a cloud; returns the normalgrasp.grasps/1 document",
+              response_description="the normalgrasp.grasps/1 document grasps.json holds (its fields: the README's "
+                                   "'What the output means'); no grasp found is a 200 with an empty list and a reason",
               responses={408: {"description": "body not received in time"}, 413: {"description": "body too large"},
                          415: {"description": "not application/json"}, 422: {"description": "bad input"},
                          503: {"description": "queue full"}, 504: {"description": "detection timed out"}})
