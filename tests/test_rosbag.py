@@ -153,8 +153,11 @@ def test_a_corrupt_bag_file_ends_in_one_line(tmp_path, capsys):
     assert err.startswith(f"normalgrasp: error: bag '{bag}' could not be read") and err.count("\n") == 1, err
 
 
-def test_topic_is_refused_for_a_cloud_file(tmp_path, capsys):
+@pytest.mark.parametrize("args, message", [(["--topic", "/points"], "--topic and --index are for ROS bag inputs"),
+                                           (["--index", "0"], "--topic and --index are for ROS bag inputs"),
+                                           (["--frame-id", "base"], "--frame-id names the frame of --format moveit")])
+def test_bag_and_moveit_options_are_refused_where_they_mean_nothing(tmp_path, capsys, args, message):
     cloud = tmp_path / "c.npy"
     np.save(cloud, np.zeros((20, 3)))
-    assert main(["detect", str(cloud), "--topic", "/points"]) == 3
-    assert "--topic and --index are for ROS bag inputs" in capsys.readouterr().err
+    assert main(["detect", str(cloud), *args]) == 3
+    assert message in capsys.readouterr().err

@@ -47,7 +47,7 @@ def _add_detect(sub):
                    help="json (normalgrasp schema), graspnet (GraspNet-1Billion GraspGroup .npy) or moveit "
                         "(moveit_msgs/Grasp messages, .yaml or .json)")
     p.add_argument("--topic", default=None, help="ROS bag input: the PointCloud2 or depth Image topic (default: the bag's only one)")
-    p.add_argument("--index", type=int, default=0, help="ROS bag input: which message of the topic, from 0 (default 0)")
+    p.add_argument("--index", type=int, default=None, help="ROS bag input: which message of the topic, from 0 (default 0)")
     p.add_argument("--frame-id", default=None,
                    help="--format moveit: the frame of the poses (default: the bag message's frame_id without --camera-pose, else world)")
     p.add_argument("--gripper", default=None, help="preset (thesis, short, franka, robotiq-2f85) or a TOML file; default thesis")
@@ -84,8 +84,10 @@ def run_detect(args) -> int:
         formats = ", ".join(f"{k} {' '.join(v)}" for k, v in SUFFIXES.items())
         raise InputError(f"output '{output}': --format {args.format} writes a {' or '.join(SUFFIXES[args.format])} file, "
                          f"not {suffix or 'one without a suffix'} (formats: {formats})")
-    if args.index < 0:
+    if args.index is not None and args.index < 0:
         raise _usage(f"--index must be >= 0, got {args.index}")
+    if args.frame_id is not None and args.format != "moveit":
+        raise _usage(f"--frame-id names the frame of --format moveit's poses; --format {args.format} has none")
     for path in (output, args.html, args.png):
         if path is not None:
             check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
@@ -145,9 +147,9 @@ def _load_input(args, camera2world):
     from .rosbag import is_bag, load_bag
 
     if is_bag(args.input):
-        cloud, message = load_bag(args.input, args.topic, args.index, args.units, camera2world, args.intrinsics)
+        cloud, message = load_bag(args.input, args.topic, args.index or 0, args.units, camera2world, args.intrinsics)
         return cloud, message.frame_id
-    if args.topic is not None or args.index:
+    if args.topic is not None or args.index is not None:
         raise _usage(f"--topic and --index are for ROS bag inputs (.bag, .mcap, .db3 or a ROS 2 bag folder), "
                      f"not '{args.input}'")
     return load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics), None
