@@ -340,3 +340,19 @@ def test_a_bad_token_file_is_refused(tmp_path, capsys, text, message):
     token.write_text(text)
     assert main(["serve", "--token-file", str(token), "--port", "0"]) == 3
     assert message in capsys.readouterr().err
+
+
+def test_a_result_round_trips_through_its_document(tabletop):
+    """What the client rebuilds from the service's JSON is the library's result, to the document's 9 decimals."""
+    from normalgrasp.pipeline import GraspResult
+
+    points_camera, camera2world = tabletop
+    result = detect(points_camera, camera2world=camera2world, config=normalgrasp.load_config(gripper="franka"))
+    document = json.loads(json.dumps(result.to_dict()))
+    back = GraspResult.from_dict(document)
+    assert_same(back, result)
+    assert back.config == result.config and back.reason is None and back.source == "<array>"
+    assert back.rejected["reasons"] == result.rejected["reasons"][:100]
+    np.testing.assert_allclose(back.contact_areas, result.contact_areas, atol=1e-9)
+    with pytest.raises(InputError, match="not a normalgrasp.grasps/1 document"):
+        GraspResult.from_dict({"schema": "other"})
