@@ -85,7 +85,8 @@ class Server:
 @pytest.fixture(scope="module")
 def server():
     needs_serve()
-    s = Server("--queue", "1", "--read-timeout", "2", "--header-timeout", "2", "--max-bytes", str(8 * 2**20))
+    s = Server("--queue", "1", "--read-timeout", "2", "--header-timeout", "2", "--max-bytes", str(8 * 2**20),
+               "--max-points", "1000000")
     yield s
     s.stop()
 
@@ -179,6 +180,14 @@ def test_truncated_cloud_gets_the_cli_message(server):
 def test_malformed_requests_get_a_4xx(server, body, content_type, status, message):
     got, reply = server.post(body, content_type)
     assert got == status and message in reply["error"], reply
+    assert server.healthy()
+
+
+def test_a_cloud_over_max_points_gets_422_before_it_is_read(server):
+    header = b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2000000\nHEIGHT 1\nPOINTS 2000000\nDATA binary\n"
+    status, reply = server.post(request_body(raw=header, fmt="pcd", name="big.pcd"))
+    assert status == 422 and reply["error"].startswith("input 'big.pcd' holds 2000000 points, more than the limit of "
+                                                       "1000000"), reply
     assert server.healthy()
 
 
