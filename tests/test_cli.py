@@ -265,6 +265,42 @@ def test_subcommand_reports_a_missing_package_but_raises_a_bug(modules):
         assert not isinstance(caught.value, MissingExtraError), module
 
 
+class _Importing:
+    """A meta-path finder: importing ``name`` raises ``error`` (as a broken install does)."""
+
+    def __init__(self, name, error):
+        self.name, self.error = name, error
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname == self.name:
+            raise self.error
+        return None
+
+
+@pytest.mark.parametrize("error,skipped", [(ModuleNotFoundError("No module named 'matplotlib'", name="matplotlib"), True),
+                                           (ImportError("bug"), False)])
+def test_optional_images_are_skipped_only_when_matplotlib_is_missing(monkeypatch, tmp_path, error, skipped):
+    pytest.importorskip("mujoco", reason="the sim extra is not installed")
+    import sys
+
+    from normalgrasp.errors import MissingExtraError
+    from normalgrasp.sim.benchmark import trial_images
+    from normalgrasp.sim.clutter import first_view_image
+
+    for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setattr(sys, "meta_path", [_Importing("matplotlib", error), *sys.meta_path])
+    calls = (lambda: trial_images([], [], 0, "partial", None, None, None, tmp_path),
+             lambda: first_view_image([], [], 0, "normalgrasp", None, None, None, None, tmp_path))
+    for call in calls:
+        if skipped:
+            assert call() == []
+        else:  # a broken install is raised as it is, never reported as a package to pip install
+            with pytest.raises(ImportError, match="bug") as caught:
+                call()
+            assert not isinstance(caught.value, MissingExtraError)
+
+
 @pytest.mark.parametrize("config,words", [
     ('seed = "abc"\n', ("seed", "integer")),
     ("seed = -1\n", ("seed", ">= 0")),
@@ -453,3 +489,99 @@ def test_output_in_a_read_only_folder(box_file, tmp_path):
         assert proc.returncode == 2 and list(folder.iterdir()) == []
     finally:
         folder.chmod(0o700)
+
+
+def _strict_json(text):
+    import json
+
+    def refuse(name):
+        raise AssertionError(f"{name} in the JSON output")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_contacts_the_reference_twin_cannot_find_are_the_kernels_not_nan(box_file, tmp_path, monkeypatch, capsys):
+    import normalgrasp.pipeline
+    from normalgrasp.cli import main
+
+    empty = np.zeros(0, np.int64)
+    monkeypatch.setattr(normalgrasp.pipeline, "close_one", lambda *args: (1, 0.0, 0.0, empty, empty))
+    out = tmp_path / "g.json"
+    assert main(["detect", str(box_file), "-o", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err and "internal" in captured.err and captured.err.count("\n") == 1
+    for text in (out.read_text(), captured.out):
+        data = _strict_json(text)
+        assert len(data["grasps"]) == 10 and data["meta"]["warnings"]
+        for g in data["grasps"]:  # the kernel's contacts: on the closing axis, a width apart about the centre
+            left, right = np.array(g["contacts"])
+            assert np.allclose(right - left, g["width"] * np.array(g["closing"]), atol=1e-6)
+            assert np.allclose(0.5 * (left + right), g["position"], atol=1e-6)
+            assert g["contact_areas"] == [None, None]
+
+
+def test_a_result_json_cannot_hold_is_one_line_and_nothing_written(box_file, tmp_path, monkeypatch, capsys):
+    import normalgrasp.pipeline
+    from normalgrasp.cli import main
+
+    detect = normalgrasp.pipeline.detect
+
+    def broken(*args, **kwargs):
+        result = detect(*args, **kwargs)
+        result.contacts_world[0, 0, 0] = np.nan
+        return result
+
+    monkeypatch.setattr(normalgrasp.pipeline, "detect", broken)
+    out = tmp_path / "g.json"
+    assert main(["detect", str(box_file), "-o", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+@pytest.fixture
+def world_view(tmp_path):
+    """A single view of a box on a table by a camera at (0.5, 0, 0.6): the camera-frame cloud with
+    its pose, and the same points in the world frame (the table top at z = 0)."""
+    import open3d as o3d
+
+    from normalgrasp.frames import transform_points
+
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at([0.5, 0.0, 0.6], [0.0, 0.0, 0.05])
+    points_camera = scenes.render_depth([scenes.box_mesh((0.05, 0.07, 0.10), yaw=0.3), table], camera2world,
+                                        width=320, height=240, fx=262.5, fy=262.5, noise_at_1m=0.001, rng=0)
+    paths = {"camera": tmp_path / "camera.npy", "pose": tmp_path / "camera2world.txt", "world": tmp_path / "world.npy"}
+    np.save(paths["camera"], points_camera)
+    np.savetxt(paths["pose"], camera2world)
+    np.save(paths["world"], transform_points(camera2world, points_camera))
+    return paths
+
+
+def test_a_world_frame_view_without_viewpoint_is_refused_and_with_it_gives_the_camera_frame_grasps(world_view, tmp_path):
+    import json
+
+    out = tmp_path / "g.json"
+    proc = run("detect", world_view["world"], "-o", out)  # seen from the origin, in the table plane
+    check_fails(proc, out, "--viewpoint", "--camera-pose")
+    assert proc.returncode == 2
+    seen = tmp_path / "camera.json"
+    assert run("detect", world_view["camera"], "--camera-pose", world_view["pose"], "-o", seen, "--quiet").returncode == 0
+    proc = run("detect", world_view["world"], "--viewpoint", 0.5, 0, 0.6, "-o", out, "--quiet")
+    assert proc.returncode == 0 and not proc.stderr, proc.stderr
+    a, b = (json.loads(p.read_text()) for p in (seen, out))
+    assert len(a["grasps"]) == len(b["grasps"]) == 10
+    assert np.allclose([g["pose"] for g in a["grasps"]], [g["pose"] for g in b["grasps"]], atol=1e-8)
+    assert b["meta"]["camera_position"] == [0.5, 0.0, 0.6]
+
+
+@pytest.mark.parametrize("args,code,words", [
+    (("--viewpoint", 0.5, 0, "nan"), 2, ("viewpoint", "finite")),
+    (("--viewpoint", 0.5, 0, 0.6, "--camera-pose", "POSE"), 3, ("--camera-pose", "--viewpoint", "not both")),
+])
+def test_bad_viewpoints(world_view, tmp_path, args, code, words):
+    out = tmp_path / "g.json"
+    args = [world_view["pose"] if a == "POSE" else a for a in args]
+    proc = run("detect", world_view["world"], *args, "-o", out)
+    check_fails(proc, out, *words)
+    assert proc.returncode == code

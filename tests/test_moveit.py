@@ -33,10 +33,13 @@ string[] allowed_touch_objects
 """
 
 
+VIEW = (0.5, 0.0, 0.6)  # the camera position of the world-frame box scene
+
+
 @pytest.fixture(scope="module")
 def franka_result():
     points, normals = box_on_table(size=(0.05, 0.06, 0.10))
-    return detect(points, normals, config=load_config(gripper="franka"))
+    return detect(points, normals, config=load_config(gripper="franka"), viewpoint_world=VIEW)
 
 
 def typestore():
@@ -214,7 +217,8 @@ def test_cli_moveit_format(tmp_path):
     cloud = tmp_path / "box.npy"
     np.save(cloud, np.concatenate([points, normals], axis=1))
     out = tmp_path / "grasps.json"
-    assert main(["detect", str(cloud), "--gripper", "franka", "--format", "moveit", "-o", str(out), "--quiet"]) == 0
+    assert main(["detect", str(cloud), "--gripper", "franka", "--format", "moveit", "-o", str(out), "--quiet",
+                 "--viewpoint", *map(str, VIEW)]) == 0
     messages = json.loads(out.read_text())
     assert len(messages) == 10
     assert {m["grasp_pose"]["header"]["frame_id"] for m in messages} == {"world"}

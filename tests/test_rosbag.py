@@ -96,6 +96,24 @@ def test_pointcloud2_from_a_bag_gives_the_library_grasps(scene, tmp_path, storag
     np.testing.assert_allclose([g["pose"] for g in data["grasps"]], expected.grasps2world, atol=1e-8)
 
 
+def test_a_cloud_already_in_base_link_with_its_viewpoint(scene, tmp_path):
+    """What a ROS pipeline that transforms to the robot's frame records: the grasps of the
+    camera-frame cloud with its camera pose."""
+    depth, camera2world = scene
+    msg = cloud_message(depth)
+    table = np.frombuffer(msg.data.tobytes(), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgb", "<u4"), ("pad", "<u4")]).copy()
+    xyz = np.stack([table["x"], table["y"], table["z"]], axis=1).astype(float)
+    world = xyz @ camera2world[:3, :3].T + camera2world[:3, 3]
+    table["x"], table["y"], table["z"] = world.T
+    msg.data, msg.header.frame_id = np.frombuffer(table.tobytes(), np.uint8), "base_link"
+    bag = write_bag(tmp_path / "run", [("/points", msg)])
+    out = tmp_path / "g.json"
+    assert main(["detect", str(bag), "--viewpoint", *map(str, camera2world[:3, 3]), "-o", str(out), "--quiet"]) == 0
+    expected = detect(points_from_depth(depth.astype(float), INTRINSICS).astype(np.float32), camera2world=camera2world)
+    np.testing.assert_allclose([g["pose"] for g in json.loads(out.read_text())["grasps"]], expected.grasps2world,
+                               atol=2e-6)  # the world-frame points were rounded to float32
+
+
 def test_depth_image_with_camera_info_gives_the_library_grasps(scene, tmp_path, capsys):
     depth, camera2world = scene
     bag = write_bag(tmp_path / "run", [("/camera/depth/camera_info", info_message()),

@@ -92,15 +92,19 @@ def read_bag(path, topic: "str | None" = None, index: int = 0, intrinsics=None) 
     return BagMessage(points, normals, colors, frame_id, topic, index, count, msgtype)
 
 
-def load_bag(path, topic=None, index: int = 0, units: str = "m", camera2world=None, intrinsics=None):
+def load_bag(path, topic=None, index: int = 0, units: str = "m", camera2world=None, intrinsics=None,
+             viewpoint_world=None):
     """``(Cloud, BagMessage)``: :func:`read_bag`'s message in the world frame (``camera2world``
-    maps the message's frame into it; without one the world is the message's frame)."""
+    maps the message's frame into it; without one the world is the message's frame, and
+    ``viewpoint_world`` the camera's position in it: see :func:`normalgrasp.io.make_cloud`)."""
     from .io import make_cloud
 
     message = read_bag(path, topic, index, intrinsics)
     source = f"{path}:{message.topic}[{message.index}] (frame_id '{message.frame_id}')"
     scale = units if message.msgtype == CLOUD else "m"  # depth images are decoded to metres
-    return make_cloud(message.points_sensor, message.normals_sensor, message.colors, camera2world, scale, source), message
+    cloud = make_cloud(message.points_sensor, message.normals_sensor, message.colors, camera2world, scale, source,
+                       viewpoint_world)
+    return cloud, message
 
 
 def _choose_topic(path: Path, topics: dict, topic) -> str:

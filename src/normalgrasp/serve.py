@@ -291,7 +291,7 @@ def job_from_request(request, base) -> dict:
         camera2world = None if request.camera2world is None else check_transform(request.camera2world, "camera2world")
         viewpoint = request.viewpoint
         if viewpoint is not None and (len(viewpoint) != 3 or not np.all(np.isfinite(viewpoint))):
-            raise InputError(f"viewpoint must be three finite numbers (x, y, z), got {viewpoint}")
+            raise InputError(f"the viewpoint must be three finite numbers (x, y, z), got {viewpoint}")
         intrinsics = None if request.intrinsics is None else intrinsics_tuple(request.intrinsics)
         config = base
         if request.gripper is not None:
@@ -574,21 +574,16 @@ def run_job(job: dict):
     """``("ok", grasps/1 dict)`` or ``("error", kind, one line)`` for one job, in a worker."""
     import tempfile
 
-    from .io import UNITS, load_cloud
+    from .io import load_cloud
     from .pipeline import detect
 
     with tempfile.TemporaryDirectory(prefix="normalgrasp-serve-") as folder:
         path = Path(folder) / f"cloud.{job['format']}"
         path.write_bytes(job["cloud"])
         try:
-            cloud = load_cloud(path, units=job["units"], camera2world=job["camera2world"], intrinsics=job["intrinsics"])
-            cloud = dataclasses.replace(cloud, source=job["name"])
-            if job["viewpoint"] is not None:
-                import numpy as np
-
-                viewpoint = np.asarray(job["viewpoint"], dtype=float) * UNITS[job["units"]]
-                cloud = dataclasses.replace(cloud, camera_position_world=viewpoint)
-            result = detect(cloud, config=job["config"])
+            cloud = load_cloud(path, units=job["units"], camera2world=job["camera2world"], intrinsics=job["intrinsics"],
+                               viewpoint_world=job["viewpoint"])
+            result = detect(dataclasses.replace(cloud, source=job["name"]), config=job["config"])
         except NormalGraspError as exc:
             return "error", type(exc).__name__, str(exc).replace(str(path), job["name"])
         except MemoryError:
