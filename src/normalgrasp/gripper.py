@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .configfile import checked, parse_toml, read_toml_text
 from .errors import ConfigError
 
 PRESETS = ("thesis", "short", "franka", "robotiq-2f85")
@@ -197,15 +198,11 @@ def load_gripper(spec: "str | Path | GripperGeometry | None" = None) -> GripperG
     path = Path(spec)
     if not path.is_file():
         raise ConfigError(f"gripper '{spec}' is neither a preset ({', '.join(PRESETS)}) nor a readable TOML file")
-    from .config import read_toml_text
-
     return gripper_from_toml(read_toml_text(path), str(path))
 
 
 def gripper_from_toml(text: str, source: str) -> GripperGeometry:
     """Parse a gripper TOML text (the fields at top level or in a ``[gripper]`` table)."""
-    from .config import parse_toml
-
     data = parse_toml(text, source)
     return gripper_from_dict(data.get("gripper", data), f"gripper '{source}'")
 
@@ -215,8 +212,6 @@ def gripper_from_dict(data: dict, where: str) -> GripperGeometry:
     left out: they take their documented defaults); unknown or missing fields and values of the
     wrong type are refused by name (in a message starting with ``where``), so no geometry field
     silently takes the thesis gripper's value."""
-    from .config import checked
-
     values = checked(GripperGeometry, data, where)
     missing = [f.name for f in dataclasses.fields(GripperGeometry) if f.name not in values and f.name not in OPTIONAL]
     if missing:
