@@ -15,7 +15,7 @@ __all__ = [
 ]
 
 _LAZY = {
-    "detect": "pipeline", "GraspResult": "pipeline", "DetectorConfig": "config", "load_config": "config",
+    "detect": "pipeline", "GraspResult": "result", "DetectorConfig": "config", "load_config": "config",
     "GripperGeometry": "gripper", "load_gripper": "gripper", "load_cloud": "io", "make_cloud": "io",
     "Cloud": "io", "write_json": "io", "write_graspnet": "io", "NormalGraspError": "errors",
     "Client": "client",

@@ -4,7 +4,7 @@
 >>> result = client.detect(points_camera, camera2world=camera2world)          # doctest: +SKIP
 >>> result.grasps2world[0], result.widths[0], result.scores[0]                 # doctest: +SKIP
 
-``detect`` returns the :class:`~normalgrasp.pipeline.GraspResult` that ``normalgrasp.detect``
+``detect`` returns the :class:`~normalgrasp.result.GraspResult` that ``normalgrasp.detect``
 returns on the same input (the document's numbers carry 9 decimals). A refused request raises
 the error the library would raise (:class:`~normalgrasp.errors.InputError`,
 :class:`~normalgrasp.errors.ConfigError`) with the service's one-line message; anything else the

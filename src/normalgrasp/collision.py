@@ -23,10 +23,32 @@ thesis's rule.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
 BOXES = ("palm", "finger_left", "finger_right")
+
+
+class Verdict(IntEnum):
+    """The collision stage's verdict on a candidate, in the order the tests run (cheapest first);
+    :attr:`reason` is how reports and ``grasps.json`` name it."""
+
+    FREE = 0
+    BELOW_TABLE = 1
+    OUTSIDE_CONE = 2
+    FAR_PAD_OCCLUDED = 3
+    UNREACHABLE = 4
+    HITS_POINTS = 5
+    PALM_OCCLUDED = 6
+
+    @property
+    def reason(self) -> str:
+        return REASONS[self]
+
+
+REASONS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
+           "hand hits points", "palm in occluded space")
 
 
 @dataclass(frozen=True)
@@ -227,3 +249,54 @@ def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarra
         count_in_boxes(points_in_cells, *grid.arrays(), np.ascontiguousarray(grasps2world[:, :3, :3]),
                        np.ascontiguousarray(boxes_world(grasps2world, centres)), np.ascontiguousarray(halves), int(limit), counts)
     return counts
+
+
+class HandCheck:
+    """The collision verdicts of candidates (thesis step 7 and the tests beyond it), recorded as
+    they are found: ``check(idx) -> (free (m,) bool, grasps2world (m, 4, 4))`` of the candidates
+    ``idx``, as :func:`normalgrasp.ranking.select` calls it, best candidates first.
+
+    candidates : :class:`normalgrasp.contacts.Candidates`; points_world : (n, 3) the surface
+    points, metres, with their ``grid`` and ``points_in_cells`` (``grid.in_cell_order(points_world)[0]``);
+    plane : the table plane or None; free_space : what a single view saw
+    (:class:`normalgrasp.completion.FreeSpace`), None for a complete cloud (the view tests are
+    skipped); reachable : the robot's ``(m, 4, 4) -> (m,) bool`` test, or None.
+    ``verdicts`` : (len(candidates),) int8, the :class:`Verdict` of each candidate checked, -1 for the others.
+    """
+
+    def __init__(self, candidates, points_world, grid, points_in_cells, gripper, params: CollisionParams, plane,
+                 free_space=None, reachable=None):
+        self.candidates, self.points_world, self.grid, self.points_in_cells = candidates, points_world, grid, points_in_cells
+        self.gripper, self.params, self.plane, self.free_space, self.reachable = gripper, params, plane, free_space, reachable
+        self.check_view = free_space is not None and params.max_occluded < 1
+        self.check_palm = free_space is not None and params.palm_max_occluded < 1
+        self.verdicts = np.full(len(candidates), -1, dtype=np.int8)
+
+    def __call__(self, idx: np.ndarray):
+        from .errors import InputError
+
+        cands, g, p = self.candidates, self.gripper, self.params
+        poses = cands.poses(idx)
+        centres, halves = hand_boxes(g, cands.widths[idx], cands.openings[idx], p)
+        why = np.zeros(len(idx), dtype=np.int8)
+        why[~clear_of_table(poses, g, cands.widths[idx], cands.openings[idx], self.plane, p)] = Verdict.BELOW_TABLE
+        why[(why == Verdict.FREE) & ~within_cone(poses, p)] = Verdict.OUTSIDE_CONE
+        if self.check_view:
+            seen = np.flatnonzero((why == Verdict.FREE) & ~cands.completed[idx])
+            hidden = occluded_fraction(poses[seen], cands.widths[idx[seen]], g, self.free_space, p.contact_tolerance)
+            why[seen[hidden > p.max_occluded]] = Verdict.FAR_PAD_OCCLUDED
+        if self.reachable is not None and (why == Verdict.FREE).any():
+            ok = np.flatnonzero(why == Verdict.FREE)
+            mask = np.asarray(self.reachable(poses[ok]), dtype=bool)
+            if mask.shape != (len(ok),):
+                raise InputError(f"reachable() must return a bool mask of shape ({len(ok)},), got {mask.shape}")
+            why[ok[~mask]] = Verdict.UNREACHABLE
+        ok = np.flatnonzero(why == Verdict.FREE)
+        counts = count_points_in_hand(self.points_world, self.grid, poses[ok], centres[ok], halves[ok], p.max_points,
+                                      self.points_in_cells)
+        why[ok[counts > p.max_points]] = Verdict.HITS_POINTS
+        if self.check_palm:  # last: the costliest test, on the candidates every other one let through
+            ok = np.flatnonzero(why == Verdict.FREE)
+            why[ok[palm_occluded(poses[ok], g, self.free_space, p) > p.palm_max_occluded]] = Verdict.PALM_OCCLUDED
+        self.verdicts[idx] = why
+        return why == Verdict.FREE, poses

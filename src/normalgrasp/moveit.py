@@ -1,6 +1,6 @@
 """Grasps as ``moveit_msgs/msg/Grasp`` messages, written as YAML or JSON with the message's field names.
 
-Each grasp of a :class:`~normalgrasp.pipeline.GraspResult` becomes one message (a plain dict, as
+Each grasp of a :class:`~normalgrasp.result.GraspResult` becomes one message (a plain dict, as
 ``ros2 topic echo`` prints one and ``rosidl_runtime_py.set_message_fields`` reads one):
 
 * ``grasp_pose``: the pose of the end-effector's parent link, ``gripper2world @ inv(tcp_offset)``

@@ -1,266 +1,180 @@
-"""``detect()``: the stages of thesis Algorithm 1 in order, each timed and counted."""
+"""``detect()``: the stages of thesis Algorithm 1 in order, each timed and counted.
+
+Each stage is one function below. It runs its stage module's work, reports its counts and time,
+and returns a small dataclass that the next stage takes:
+
+========================  ======================================  ===============================
+stage                     work                                    returns
+========================  ======================================  ===============================
+load                      :func:`as_cloud`, :func:`check_scale`   :class:`~normalgrasp.io.Cloud`
+preprocess                :func:`~normalgrasp.preprocess.preprocess`  :class:`~normalgrasp.preprocess.Scene`
+normals, segmentation,    :mod:`.normals`, :mod:`.segmentation`,  :class:`Surface`
+completion                :mod:`.completion`
+sampling                  :mod:`.sampling`                        :class:`Samples`
+contacts                  :mod:`.contacts`                        :class:`Closed`
+collision                 :class:`~normalgrasp.collision.HandCheck`, :mod:`.ranking` selection  :class:`Checked`
+robustness, ranking       :mod:`.robustness`, :mod:`.ranking`     :class:`Pool`
+========================  ======================================  ===============================
+
+and :func:`_result` builds the :class:`~normalgrasp.result.GraspResult`, with or without grasps.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .collision import (
-    clear_of_table,
-    count_points_in_hand,
-    hand_boxes,
-    occluded_fraction,
-    palm_occluded,
-    within_cone,
-)
-from .completion import angular_pitch, FreeSpace, complete
+from .collision import HandCheck, Verdict
+from .completion import FreeSpace, angular_pitch, complete
 from .config import DetectorConfig
-from .contacts import STATUS, candidates_from_contacts, close_at_depths, close_fingers, close_one
+from .contacts import STATUS, Candidates, candidates_from_contacts, close_at_depths, close_fingers, close_one
 from .errors import InputError
-from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .holding import contact_area, gravity_lever
 from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals, orient_input
-from .preprocess import check_viewpoint, preprocess, roi_index
-from .ranking import alike, band, duplicates_of, select, select_per_object, separations, spread
+from .preprocess import Scene, check_viewpoint, preprocess, roi_index
+from .ranking import alike, duplicates_of, select, select_per_object, spread
+from .result import GraspResult
 from .robustness import evaluate as evaluate_robustness
 from .sampling import candidate_frames, depth_variants, desired_normals, level, level_duplicates
 from .segmentation import split_touching
-from .spatial import build_grid, thinned
+from .spatial import Grid, build_grid, thinned
 
-SCHEMA = "normalgrasp.grasps/1"
 MIN_POINTS = 10
 MAX_EXTENT_M, MIN_EXTENT_M = 5.0, 0.005
 REJECTED_KEPT = 500
 POOL_BUDGET = 4096  # candidates checked for the robustness pool once top_k are found: bounds the collision time
-REJECTED_IN_JSON = 100  # the best rejected candidates written to grasps.json, for viewers
-VERDICTS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
-            "hand hits points", "palm in occluded space")
+
+__all__ = ["detect", "GraspResult", "as_cloud", "check_scale"]
 
 
-@dataclass
-class GraspResult:
-    """Ranked grasps in the world frame.
+@dataclass(frozen=True)
+class Surface:
+    """The points grasps are planned on, world frame, metres: the seen points preprocessing kept,
+    followed (after completion) by the points completion guessed.
 
-    grasps2world : (k, 4, 4) gripper2world poses (columns closing x, y, approach z; origin the grasp centre)
-    widths : (k,) distance between the two contacts, m
-    openings : (k,) opening to command before closing, m
-    scores : (k,) in (0, 1]
-    contacts_world : (k, 2, 3) centroids of the left and right pads' contact points, m
-    object_ids : (k,) object cluster each grasp is on
-    reason : why there is no grasp, or None
-    report : one dict per stage: seconds, counts in and out
-    robustness : (k,) fraction of poses perturbed by a few mm and degrees that still hold
-    robust_scores : (k,) mean score over those poses (0 where one does not hold): the ranking key
-    guessed_contacts : (k,) bool, a pad's contacts include points guessed by completion
-    friction_cone : (k,) of the perturbed poses that hold, the fraction whose contacts are
-        antipodal within the pads' friction cone (NaN without the robustness stage)
-    contact_areas : (k, 2) m^2, each pad's face covered by its contact points (:mod:`normalgrasp.holding`)
-    gravity_levers : (k,) m, gravity's lever arm about the grasp axis from the object's centroid
-    warnings : one line each: what the input got wrong and the detector corrected or could not check
+    points_world, normals_world : (n, 3) float, C-contiguous
+    object_ids : (n,) int, the object of each point (-1: none): preprocessing's clusters until
+        segmentation splits them
+    guessed : (n,) bool, the point was guessed by completion (the first ``n_seen`` were seen)
+    free_space : what a single view saw to be empty (:class:`~normalgrasp.completion.FreeSpace`),
+        None for a complete cloud or before completion
     """
 
-    grasps2world: np.ndarray
-    widths: np.ndarray
-    openings: np.ndarray
-    scores: np.ndarray
-    contacts_world: np.ndarray
+    points_world: np.ndarray
+    normals_world: np.ndarray
     object_ids: np.ndarray
-    reason: str | None
-    report: list
-    config: DetectorConfig
-    source: str = "<array>"
-    plane: list | None = None
-    camera_position_world: np.ndarray | None = None
-    rejected: dict = field(default_factory=dict)
+    guessed: np.ndarray
+    free_space: "FreeSpace | None" = None
+
+    @property
+    def n_seen(self) -> int:
+        return int(len(self.guessed) - self.guessed.sum())
+
+
+@dataclass(frozen=True)
+class Samples:
+    """The sampled points and the frames of their candidates (thesis 3.3.3).
+
+    chosen : (s,) row in the surface of each sample (a sample low on a tilted surface comes twice,
+        the second time with a level closing axis: ``level_axes`` of them, at the end)
+    samples_world : (s, 3); x, u, v : (s, 3) closing axes and footprint bases (:func:`~normalgrasp.sampling.candidate_frames`)
+    widths : (w,) nominal openings, m; rotations : steps about the closing axis
+    up_world : (3,) the vertical (the table normal, else towards the camera)
+    grid : the :class:`~normalgrasp.spatial.Grid` of the surface points; points_in_cells : those points in its cell order
+    """
+
+    chosen: np.ndarray
+    samples_world: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    widths: np.ndarray
+    rotations: int
+    up_world: np.ndarray
+    level_axes: int
+    grid: Grid
+    points_in_cells: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Candidates: every sample, rotation and width."""
+        return len(self.chosen) * self.rotations * len(self.widths)
+
+
+@dataclass(frozen=True)
+class Closed:
+    """The contacts stage's candidates that closed on two contacts, and how many of the others
+    failed for each reason (:data:`~normalgrasp.contacts.STATUS`)."""
+
+    candidates: Candidates
+    rejected_by: dict
+
+    @property
+    def reason(self) -> str:
+        top = max(self.rejected_by, key=self.rejected_by.get)
+        return f"contacts: no candidate closed on two contacts (most common: {top})"
+
+
+@dataclass(frozen=True)
+class Checked:
+    """The collision stage's outcome.
+
+    pool : the best collision-free candidates, spread over the object(s), best first: what
+        robustness re-evaluates
+    checked : (c,) the candidates evaluated; verdicts : (n,) int8, the
+        :class:`~normalgrasp.collision.Verdict` of every candidate (-1: not evaluated)
+    radius : the spread radius, m
+    """
+
+    pool: "Pool"
+    checked: np.ndarray
+    verdicts: np.ndarray
+    radius: float
+
+    @property
+    def n_free(self) -> int:
+        return int((self.verdicts[self.checked] == Verdict.FREE).sum())
+
+    def rejected(self, candidates: Candidates, count: int) -> dict:
+        """The first ``count`` rejected candidates, best first: poses, widths, openings, scores, reasons."""
+        idx = self.checked[self.verdicts[self.checked] > 0][:count]
+        return {"grasps2world": candidates.poses(idx), "widths": candidates.widths[idx], "openings": candidates.openings[idx],
+                "scores": candidates.scores[idx], "reasons": [Verdict(v).reason for v in self.verdicts[idx]]}
+
+
+@dataclass(frozen=True)
+class Pool:
+    """Grasps in rank order and what the later stages find of each.
+
+    index : (p,) the candidate each one is; grasps2world : (p, 4, 4); object_ids : (p,) its object
+    robustness, robust_scores, friction_cone : (p,), set by the robustness stage (:mod:`normalgrasp.robustness`)
+    """
+
+    index: np.ndarray
+    grasps2world: np.ndarray
+    object_ids: np.ndarray
     robustness: "np.ndarray | None" = None
     robust_scores: "np.ndarray | None" = None
-    guessed_contacts: "np.ndarray | None" = None
     friction_cone: "np.ndarray | None" = None
-    contact_areas: "np.ndarray | None" = None
-    gravity_levers: "np.ndarray | None" = None
-    warnings: list = field(default_factory=list)
-
-    def __post_init__(self):
-        k = len(self.scores)
-        if self.robustness is None:
-            self.robustness = np.ones(k)
-        if self.robust_scores is None:
-            self.robust_scores = np.asarray(self.scores, dtype=float).copy()
-        if self.guessed_contacts is None:
-            self.guessed_contacts = np.zeros(k, bool)
-        if self.friction_cone is None:
-            self.friction_cone = np.full(k, np.nan)
-        if self.contact_areas is None:
-            self.contact_areas = np.full((k, 2), np.nan)
-        if self.gravity_levers is None:
-            self.gravity_levers = np.full(k, np.nan)
 
     def __len__(self) -> int:
-        return len(self.scores)
+        return len(self.index)
 
-    @property
-    def separations(self) -> np.ndarray:
-        """``(k,)`` distance (m) from each grasp centre to the nearest better-ranked one (inf for rank 1)."""
-        return separations(self.grasps2world)
-
-    @property
-    def confidences(self) -> np.ndarray:
-        """``(k,)`` the benchmark's observed success rate of grasps like each one (:mod:`normalgrasp.confidence`)."""
-        from .confidence import predict
-
-        if not len(self):
-            return np.zeros(0)
-        return predict(self.scores, self.robustness, self.guessed_contacts, self.widths, self.openings,
-                       self.config.gripper.max_opening)
-
-    @property
-    def bands(self) -> list:
-        return [band(s) for s in self.scores]
-
-    @property
-    def seconds(self) -> float:
-        return float(sum(s["seconds"] for s in self.report))
-
-    def to_dict(self, timing: bool = True) -> dict:
-        quats = quaternion_wxyz_from_matrix(self.grasps2world[:, :3, :3]) if len(self) else np.zeros((0, 4))
-        confidences, gaps = self.confidences, self.separations
-        grasps = []
-        for r in range(len(self)):
-            T = self.grasps2world[r]
-            grasps.append({
-                "rank": r + 1,
-                "score": _f(self.scores[r]),
-                "band": band(self.scores[r]),
-                "robustness": _f(self.robustness[r]),
-                "robust_score": _f(self.robust_scores[r]),
-                "confidence": _f(confidences[r]),
-                "guessed_contacts": bool(self.guessed_contacts[r]),
-                "friction_cone": None if np.isnan(self.friction_cone[r]) else _f(self.friction_cone[r]),
-                "contact_areas": [None if np.isnan(a) else _f(a) for a in self.contact_areas[r]],
-                "gravity_lever": None if np.isnan(self.gravity_levers[r]) else _f(self.gravity_levers[r]),
-                "separation": None if not np.isfinite(gaps[r]) else _f(gaps[r]),
-                "width": _f(self.widths[r]),
-                "opening": _f(self.openings[r]),
-                "position": _fl(T[:3, 3]),
-                "rotation": [_fl(row) for row in T[:3, :3]],
-                "quaternion_wxyz": _fl(quats[r]),
-                "approach": _fl(T[:3, 2]),
-                "closing": _fl(T[:3, 0]),
-                "pose": [_fl(row) for row in T],
-                "contacts": [_fl(c) for c in self.contacts_world[r]],
-                "object_id": int(self.object_ids[r]),
-            })
-        stages = [{k: (v if k != "seconds" or timing else None) for k, v in s.items()} for s in self.report]
-        return {
-            "schema": SCHEMA,
-            "frame": "world",
-            "units": {"length": "m", "angle": "rad"},
-            "convention": "pose = gripper2world; columns: closing (x), y = approach x closing, approach (z); "
-                          "origin midway between the contacts at the pads' centre; quaternion (w, x, y, z)",
-            "grasps": grasps,
-            "reason": self.reason,
-            "rejected": [{"pose": [_fl(row) for row in T], "opening": _f(o), "score": _f(s), "reason": why}
-                         for T, o, s, why in zip(self.rejected.get("grasps2world", [])[:REJECTED_IN_JSON],
-                                                 self.rejected.get("openings", []), self.rejected.get("scores", []),
-                                                 self.rejected.get("reasons", []))],
-            "meta": {
-                "input": self.source,
-                "version": __version__,
-                "seed": self.config.seed,
-                "config": self.config.to_dict(),
-                "table_plane": self.plane,
-                "camera_position": None if self.camera_position_world is None else _fl(self.camera_position_world),
-                "warnings": list(self.warnings),
-                "stages": stages,
-                "seconds_total": _f(self.seconds) if timing else None,
-            },
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "GraspResult":
-        """The result a :meth:`to_dict` document (schema ``normalgrasp.grasps/1``) describes: what
-        :class:`normalgrasp.Client` returns from the service's JSON. Numbers carry the document's
-        9 decimals; the rejected candidates keep their poses, openings, scores and reasons."""
-        from .config import apply
-
-        if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-            raise InputError(f"not a {SCHEMA} document (schema: {data.get('schema') if isinstance(data, dict) else None!r})")
-        grasps, meta = data["grasps"], data["meta"]
-
-        def column(key, shape, missing=np.nan):
-            values = [missing if g[key] is None else g[key] for g in grasps]
-            return np.array(values, dtype=float).reshape((len(grasps),) + shape)
-
-        rejected = data.get("rejected", [])
-        camera = meta.get("camera_position")
-        return cls(
-            grasps2world=column("pose", (4, 4)), widths=column("width", ()), openings=column("opening", ()),
-            scores=column("score", ()), contacts_world=column("contacts", (2, 3)),
-            object_ids=np.array([g["object_id"] for g in grasps], dtype=np.int64), reason=data["reason"],
-            report=meta["stages"], config=apply(DetectorConfig(), meta["config"], "meta.config"), source=meta["input"],
-            plane=meta["table_plane"], camera_position_world=None if camera is None else np.array(camera, dtype=float),
-            rejected={"grasps2world": np.array([r["pose"] for r in rejected], dtype=float).reshape(-1, 4, 4),
-                      "openings": np.array([r["opening"] for r in rejected], dtype=float),
-                      "scores": np.array([r["score"] for r in rejected], dtype=float),
-                      "reasons": [r["reason"] for r in rejected]},
-            robustness=column("robustness", ()), robust_scores=column("robust_score", ()),
-            guessed_contacts=np.array([g["guessed_contacts"] for g in grasps], dtype=bool),
-            friction_cone=column("friction_cone", ()),
-            contact_areas=np.array([[np.nan if a is None else a for a in g["contact_areas"]] for g in grasps],
-                                   dtype=float).reshape(-1, 2),
-            gravity_levers=column("gravity_lever", ()))
-
-    def to_graspnet(self) -> np.ndarray:
-        """GraspNet-1Billion ``GraspGroup`` array ``(k, 17)``: score, width, height, depth,
-        rotation (row-major, columns approach, closing, approach x closing), translation, object id.
-        Translation is our grasp centre; depth is the distance from it to the fingertips along the
-        approach; height is the pad height."""
-        g = self.config.gripper
-        out = np.zeros((len(self), 17))
-        out[:, 0] = self.scores
-        out[:, 1] = self.widths
-        out[:, 2] = g.pad_height
-        out[:, 3] = g.fingertip_z
-        out[:, 4:13] = graspnet_rotation_from_gripper(self.grasps2world[:, :3, :3]).reshape(-1, 9)
-        out[:, 13:16] = self.grasps2world[:, :3, 3]
-        out[:, 16] = self.object_ids
-        return out
-
-    def table(self) -> str:
-        """A short ranked table for the terminal."""
-        if not len(self):
-            return f"no grasp: {self.reason}"
-        confidences = self.confidences
-        lines = [f"{'rank':>4} {'score':>6} {'band':<11} {'robust':>6} {'conf':>5} {'width mm':>8} "
-                 f"{'x':>8} {'y':>8} {'z':>8}  approach"]
-        for r in range(len(self)):
-            p, a = self.grasps2world[r, :3, 3], self.grasps2world[r, :3, 2]
-            guess = "*" if self.guessed_contacts[r] else " "
-            lines.append(f"{r + 1:>4} {self.scores[r]:6.3f} {band(self.scores[r]):<11} {self.robustness[r]:6.2f} "
-                         f"{confidences[r]:5.2f} {1000 * self.widths[r]:7.1f}{guess} "
-                         f"{p[0]:8.3f} {p[1]:8.3f} {p[2]:8.3f}  ({a[0]:+.2f} {a[1]:+.2f} {a[2]:+.2f})")
-        if self.guessed_contacts.any():
-            lines.append("* a contact guessed by completion: the width is uncertain")
-        return "\n".join(lines)
-
-
-def _f(v) -> float:
-    return round(float(v), 9)
-
-
-def _fl(a) -> list:
-    return [round(float(v), 9) for v in np.ravel(a)]
+    def take(self, rows: np.ndarray) -> "Pool":
+        return Pool(*(None if a is None else a[rows] for a in (getattr(self, f.name) for f in dataclasses.fields(self))))
 
 
 class _Report:
+    """The stages' counts and seconds (``stages``) and the result's ``warnings``, one line each."""
+
     def __init__(self, progress=None):
         self.stages: list = []
+        self.warnings: list = []
         self.progress = progress
         self._t = time.perf_counter()
 
@@ -319,207 +233,220 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     GraspResult, with no grasps and a ``reason`` when no candidate survives.
     """
     config = config or DetectorConfig()
-    rep = _Report(progress)
+    report = _Report(progress)
+    cloud = _load(points, normals, units, camera2world, viewpoint_world, config, report)
+    scene = _preprocess(cloud, config, report)
+    if not scene.object_mask.any():
+        where = "above the table plane" if scene.plane is not None else "in the cloud"
+        return _result(cloud, scene, config, report, f"preprocess: no object found {where}")
+    surface = _segmentation(scene, _normals(cloud, scene, config, report), config, report)
+    surface = _completion(cloud, scene, surface, config, report)
+    samples = _sampling(cloud, scene, surface, config, report)
+    closed = _contacts(scene, surface, samples, config, report)
+    if not len(closed.candidates):
+        return _result(cloud, scene, config, report, closed.reason)
+    cands = closed.candidates
+    checked = _collision(scene, surface, samples, cands, config, report, reachable)
+    pool = _robustness(scene, surface, samples, cands, checked.pool, config, report)
+    ranked = _ranking(cands, checked, pool, config, report)
+    rejected = checked.rejected(cands, REJECTED_KEPT)
+    if not len(ranked):
+        return _result(cloud, scene, config, report, _why_none(checked, pool, config), rejected)
+    return _result(cloud, scene, config, report, None, rejected, cands, ranked,
+                   _contacts_of(surface, samples, cands, ranked, config, report))
+
+
+def _load(points, normals, units, camera2world, viewpoint_world, config: DetectorConfig, report: _Report) -> Cloud:
     cloud = as_cloud(points, normals, units, camera2world, viewpoint_world)
     check_scale(cloud.points_world[roi_index(cloud.points_world, config.preprocess)], cloud.source)  # what is detected on
-    rep.stage("load", len(cloud), len(cloud))
-    rng = np.random.default_rng(config.seed)
-    g = config.gripper
-    notes = []  # the result's warnings
+    report.stage("load", len(cloud), len(cloud))
+    return cloud
 
-    def empty(reason: str, scene_plane=None) -> GraspResult:
-        z = np.zeros((0,))
-        return GraspResult(np.zeros((0, 4, 4)), z, z, z, np.zeros((0, 2, 3)), np.zeros(0, np.int64), reason,
-                           rep.stages, config, cloud.source, scene_plane, cloud.camera_position_world, warnings=notes)
 
+def _preprocess(cloud: Cloud, config: DetectorConfig, report: _Report) -> Scene:
     scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess, config.seed)
     if config.normals.orientation == "camera":  # a single view's normals face its viewpoint: it must have seen the cloud
         check_viewpoint(np.concatenate([scene.points_world, scene.table_points_world]), cloud.camera_position_world,
                         scene.plane, scene.table_points_world)
-    plane = scene.plane.to_list() if scene.plane is not None else None
-    rep.stage("preprocess", len(cloud), int(scene.object_mask.sum()), **scene.counts)
-    if not scene.object_mask.any():
-        where = "above the table plane" if scene.plane is not None else "in the cloud"
-        return empty(f"preprocess: no object found {where}", plane)
+    report.stage("preprocess", len(cloud), int(scene.object_mask.sum()), **scene.counts)
+    return scene
 
+
+def _normals(cloud: Cloud, scene: Scene, config: DetectorConfig, report: _Report) -> Surface:
     points_world = np.ascontiguousarray(scene.points_world)
     if cloud.normals_world is not None and config.normals.use_input:  # as given, unless they point inwards
         normals_world, flipped = orient_input(points_world, cloud.normals_world[scene.kept_index],
                                               cloud.camera_position_world, scene.object_ids, config.normals)
-        normals_source = "input" if flipped is None else "input, flipped"
+        source = "input" if flipped is None else "input, flipped"
         if flipped:
-            notes.append(flipped)
+            report.warnings.append(flipped)
     else:
         normals_world = estimate_normals(points_world, cloud.camera_position_world, config.normals,
                                          scene.neighbours, scene.neighbour_distances)
-        normals_source = "estimated"
+        source = "estimated"
     normals_world = np.ascontiguousarray(normals_world)
-    rep.stage("normals", len(points_world), len(points_world), source=normals_source)
+    report.stage("normals", len(points_world), len(points_world), source=source)
+    return Surface(points_world, normals_world, scene.object_ids, np.zeros(len(points_world), bool))
 
-    object_ids = split_touching(points_world, normals_world, scene.object_ids, scene.plane, config.segmentation)
-    rep.stage("segmentation", int((scene.object_ids >= 0).sum()), int(object_ids.max() + 1),
-              clusters=int(scene.object_ids.max() + 1), objects=int(object_ids.max() + 1))
 
-    completion = config.completion
+def _segmentation(scene: Scene, surface: Surface, config: DetectorConfig, report: _Report) -> Surface:
+    object_ids = split_touching(surface.points_world, surface.normals_world, scene.object_ids, scene.plane,
+                                config.segmentation)
+    report.stage("segmentation", int((scene.object_ids >= 0).sum()), int(object_ids.max() + 1),
+                 clusters=int(scene.object_ids.max() + 1), objects=int(object_ids.max() + 1))
+    return dataclasses.replace(surface, object_ids=object_ids)
+
+
+def _completion(cloud: Cloud, scene: Scene, surface: Surface, config: DetectorConfig, report: _Report) -> Surface:
+    params = config.completion
     single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
-    free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, completion) if single_view else None
+    free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, params) if single_view else None
     pitch = 0.0
     if free_space is not None and scene.neighbour_distances is not None and scene.neighbour_distances.shape[1] > 1:
-        pitch = angular_pitch(points_world, scene.neighbour_distances[:, 1], cloud.camera_position_world)
-    added, added_normals, added_ids = complete(points_world, normals_world, object_ids, scene.plane,
-                                               free_space, completion, pitch)
-    n_seen = len(points_world)
-    if len(added):
-        points_world = np.ascontiguousarray(np.concatenate([points_world, added]))
-        normals_world = np.ascontiguousarray(np.concatenate([normals_world, added_normals]))
-    rep.stage("completion", n_seen, len(points_world), method=completion.method if single_view else "none", added=len(added))
+        pitch = angular_pitch(surface.points_world, scene.neighbour_distances[:, 1], cloud.camera_position_world)
+    guessed, guessed_normals, guessed_ids = complete(surface.points_world, surface.normals_world, surface.object_ids,
+                                                     scene.plane, free_space, params, pitch)
+    n_seen = len(surface.points_world)
+    points_world, normals_world = surface.points_world, surface.normals_world
+    if len(guessed):
+        points_world = np.ascontiguousarray(np.concatenate([points_world, guessed]))
+        normals_world = np.ascontiguousarray(np.concatenate([normals_world, guessed_normals]))
+    report.stage("completion", n_seen, len(points_world), method=params.method if single_view else "none", added=len(guessed))
+    return Surface(points_world, normals_world, np.concatenate([surface.object_ids, guessed_ids]),
+                   np.arange(len(points_world)) >= n_seen, free_space)
 
+
+def _sampling(cloud: Cloud, scene: Scene, surface: Surface, config: DetectorConfig, report: _Report) -> Samples:
+    rng = np.random.default_rng(config.seed)
+    g, params = config.gripper, config.sampling
+    points_world = surface.points_world
     region = np.flatnonzero(scene.object_mask)
-    chosen = region[config.sampling.sample(points_world[region], rng, object_ids[region])]
+    chosen = region[params.sample(points_world[region], rng, surface.object_ids[region])]
     samples_world = points_world[chosen]
     grid = build_grid(points_world, max(0.01, 0.5 * g.pad_width))
-    mean_normals = desired_normals(grid, points_world, normals_world, samples_world, 0.5 * g.pad_width)
+    mean_normals = desired_normals(grid, points_world, surface.normals_world, samples_world, 0.5 * g.pad_width)
     up = scene.plane.normal if scene.plane is not None else _unit(cloud.camera_position_world - samples_world.mean(axis=0))
-    again = level_duplicates(samples_world, mean_normals, scene.plane, config.sampling.level_below)
+    again = level_duplicates(samples_world, mean_normals, scene.plane, params.level_below)
     if len(again):
         chosen = np.concatenate([chosen, chosen[again]])
         samples_world = points_world[chosen]
         mean_normals = np.concatenate([mean_normals, level(mean_normals[again], up)])
-    x, u, v = candidate_frames(mean_normals, up, config.sampling.rotations, rng)
-    widths = config.sampling.resolved_widths(g.max_opening)
-    n_candidates = len(chosen) * config.sampling.rotations * len(widths)
-    rep.stage("sampling", len(region), n_candidates, samples=len(chosen) - len(again), level_axes=len(again),
-              rotations=config.sampling.rotations,
-              widths=[float(w) for w in widths])
+    x, u, v = candidate_frames(mean_normals, up, params.rotations, rng)
+    samples = Samples(chosen, samples_world, x, u, v, params.resolved_widths(g.max_opening), params.rotations, up,
+                      len(again), grid, grid.in_cell_order(points_world)[0])
+    report.stage("sampling", len(region), samples.count, samples=len(chosen) - len(again), level_axes=len(again),
+                 rotations=params.rotations, widths=[float(w) for w in samples.widths])
+    return samples
 
-    virtual = np.arange(len(points_world)) >= n_seen
-    rotations = config.sampling.rotations
-    status, s_min, s_max, score, n_left, n_right, n_virtual = close_fingers(
-        points_world, normals_world, grid, samples_world, x, u, v, widths, g, config.contacts, rotations, virtual)
-    cands = candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, g, config.contacts,
-                                     rotations, n_virtual, n_left, n_right)
-    deeper = (depth_variants(samples_world, x, u, v, rotations, scene.plane, g, config.collision.plane_clearance,
-                             config.contacts.contact_depth) if config.sampling.search_depth else ([],) * 3)
+
+def _contacts(scene: Scene, surface: Surface, samples: Samples, config: DetectorConfig, report: _Report) -> Closed:
+    g, params, s = config.gripper, config.contacts, samples
+    points_world, normals_world, guessed = surface.points_world, surface.normals_world, surface.guessed
+    status, s_min, s_max, score, n_left, n_right, n_guessed = close_fingers(
+        points_world, normals_world, s.grid, s.samples_world, s.x, s.u, s.v, s.widths, g, params, s.rotations, guessed)
+    cands = candidates_from_contacts(status, s_min, s_max, score, s.samples_world, s.x, s.u, s.v, g, params,
+                                     s.rotations, n_guessed, n_left, n_right)
+    deeper = (depth_variants(s.samples_world, s.x, s.u, s.v, s.rotations, scene.plane, g,
+                             config.collision.plane_clearance, params.contact_depth)
+              if config.sampling.search_depth else ([],) * 3)
     if len(deeper[0]):
-        cands = cands.concat(close_at_depths(points_world, normals_world, grid, samples_world, x, u, v, widths, g,
-                                             config.contacts, rotations, *deeper, virtual))
+        cands = cands.concat(close_at_depths(points_world, normals_world, s.grid, s.samples_world, s.x, s.u, s.v,
+                                             s.widths, g, params, s.rotations, *deeper, guessed))
     numbers = np.bincount(status.ravel(), minlength=len(STATUS))
     rejected_by = {STATUS[c]: int(n) for c, n in enumerate(numbers) if c != 0 and n}
-    roomy = cands.room() >= np.where(cands.completed, config.contacts.min_room_guessed, config.contacts.min_room)
+    roomy = cands.room() >= np.where(cands.completed, params.min_room_guessed, params.min_room)
     if not roomy.all():
         rejected_by["too little room between a pad and its contact"] = int((~roomy).sum())
         cands = cands.take(np.flatnonzero(roomy))
-    rep.stage("contacts", n_candidates, len(cands), rejected=rejected_by, depth_variants=len(deeper[0]))
-    if not len(cands):
-        top = max(rejected_by, key=rejected_by.get)
-        return empty(f"contacts: no candidate closed on two contacts (most common: {top})", plane)
+    report.stage("contacts", samples.count, len(cands), rejected=rejected_by, depth_variants=len(deeper[0]))
+    return Closed(cands, rejected_by)
 
-    p = config.collision
-    check_view = free_space is not None and p.max_occluded < 1
-    check_palm = free_space is not None and p.palm_max_occluded < 1
-    verdict = np.full(len(cands), -1, dtype=np.int8)  # index into VERDICTS once evaluated
-    points_in_cells = grid.in_cell_order(points_world)[0]
 
-    def evaluate(idx):
-        """Collision verdicts and poses of the candidates ``idx`` (thesis step 7)."""
-        poses = cands.poses(idx)
-        centres, halves = hand_boxes(g, cands.widths[idx], cands.openings[idx], p)
-        why = np.zeros(len(idx), dtype=np.int8)
-        why[~clear_of_table(poses, g, cands.widths[idx], cands.openings[idx], scene.plane, p)] = 1
-        why[(why == 0) & ~within_cone(poses, p)] = 2
-        if check_view:
-            seen = np.flatnonzero((why == 0) & ~cands.completed[idx])
-            hidden = occluded_fraction(poses[seen], cands.widths[idx[seen]], g, free_space, p.contact_tolerance)
-            why[seen[hidden > p.max_occluded]] = 3
-        if reachable is not None and (why == 0).any():
-            ok = np.flatnonzero(why == 0)
-            mask = np.asarray(reachable(poses[ok]), dtype=bool)
-            if mask.shape != (len(ok),):
-                raise InputError(f"reachable() must return a bool mask of shape ({len(ok)},), got {mask.shape}")
-            why[ok[~mask]] = 4
-        ok = np.flatnonzero(why == 0)
-        counts = count_points_in_hand(points_world, grid, poses[ok], centres[ok], halves[ok], p.max_points, points_in_cells)
-        why[ok[counts > p.max_points]] = 5
-        if check_palm:  # last: the costliest test, on the candidates every other one let through
-            ok = np.flatnonzero(why == 0)
-            why[ok[palm_occluded(poses[ok], g, free_space, p) > p.palm_max_occluded]] = 6
-        verdict[idx] = why
-        return why == 0, poses
-
+def _collision(scene: Scene, surface: Surface, samples: Samples, cands: Candidates, config: DetectorConfig,
+               report: _Report, reachable) -> Checked:
+    """The collision verdicts of the best candidates, walked best first until the robustness
+    stage's pool is full (every candidate with ``collision.exhaustive``)."""
+    g, p, ranking = config.gripper, config.collision, config.ranking
+    check = HandCheck(cands, surface.points_world, samples.grid, samples.points_in_cells, g, p, scene.plane,
+                      surface.free_space, reachable)
+    evaluate = check
     if p.exhaustive:
-        free_all, poses_all = evaluate(np.arange(len(cands)))
-        evaluate_fn = lambda idx: (free_all[idx], poses_all[idx])
-    else:
-        evaluate_fn = evaluate
+        free_all, poses_all = check(np.arange(len(cands)))
+        evaluate = lambda idx: (free_all[idx], poses_all[idx])  # noqa: E731
     # a pool of the best collision-free candidates, spread over the object, for the robustness stage
-    pool = dataclasses.replace(config.ranking, top_k=max(config.robustness.candidates, config.ranking.top_k))
-    radius = config.ranking.spread_radius
-    radius = max(g.pad_width, g.pad_height) if radius is None else radius
-    unlike = lambda poses, kept: (alike(poses, kept, radius, config.ranking.spread_angle)  # noqa: E731
-                                  | duplicates_of(poses, kept, config.ranking))
-    if config.ranking.per_object:
-        groups = object_ids[chosen[cands.sample]]
-        kept, kept_poses, checked = select_per_object(cands.scores, evaluate_fn, pool, groups, unlike,
-                                                      config.ranking.top_k, POOL_BUDGET)
+    pool_params = dataclasses.replace(ranking, top_k=max(config.robustness.candidates, ranking.top_k))
+    radius = max(g.pad_width, g.pad_height) if ranking.spread_radius is None else ranking.spread_radius
+    unlike = lambda poses, kept: (alike(poses, kept, radius, ranking.spread_angle)  # noqa: E731
+                                  | duplicates_of(poses, kept, ranking))
+    objects = surface.object_ids[samples.chosen[cands.sample]]  # the object of every candidate
+    if ranking.per_object:
+        kept, kept_poses, checked = select_per_object(cands.scores, evaluate, pool_params, objects, unlike,
+                                                      ranking.top_k, POOL_BUDGET)
     else:
-        kept, kept_poses, checked = select(cands.scores, evaluate_fn, pool, unlike, config.ranking.top_k, POOL_BUDGET)
+        kept, kept_poses, checked = select(cands.scores, evaluate, pool_params, unlike, ranking.top_k, POOL_BUDGET)
     if p.exhaustive:
         checked = np.arange(len(cands))
-    tally = np.bincount(verdict[checked], minlength=len(VERDICTS))
-    n_free = int(tally[0])
-    rep.stage("collision", len(checked), n_free, unchecked=int(len(cands) - len(checked)),
-              **{VERDICTS[v].replace(" ", "_"): int(tally[v]) for v in range(1, len(VERDICTS))})
-    point_objects = np.concatenate([object_ids, added_ids])  # the object of every point, seen or completed
-    targets = object_ids[chosen[cands.sample[kept]]]  # the object of every pooled grasp
-    robust, robust_scores, cone = evaluate_robustness(points_world, normals_world, virtual, point_objects, grid,
-                                                      kept_poses, cands.openings[kept], targets, g, config.contacts, p,
-                                                      scene.plane, config.robustness, config.seed, points_in_cells)
+    tally = np.bincount(check.verdicts[checked], minlength=len(Verdict))
+    report.stage("collision", len(checked), int(tally[Verdict.FREE]), unchecked=int(len(cands) - len(checked)),
+                 **{v.reason.replace(" ", "_"): int(tally[v]) for v in Verdict if v != Verdict.FREE})
+    return Checked(Pool(kept, kept_poses, objects[kept]), checked, check.verdicts, radius)
+
+
+def _robustness(scene: Scene, surface: Surface, samples: Samples, cands: Candidates, pool: Pool,
+                config: DetectorConfig, report: _Report) -> Pool:
+    robust, robust_scores, cone = evaluate_robustness(
+        surface.points_world, surface.normals_world, surface.guessed, surface.object_ids, samples.grid,
+        pool.grasps2world, cands.openings[pool.index], pool.object_ids, config.gripper, config.contacts,
+        config.collision, scene.plane, config.robustness, config.seed, samples.points_in_cells)
     if robust_scores is None:
-        robust_scores = cands.scores[kept]
-    rep.stage("robustness", len(kept), int((robust > 0).sum()), perturbations=config.robustness.perturbations)
-    groups_kept = targets if config.ranking.per_object else None
-    keys = robust_scores
-    if config.ranking.key == "confidence" and len(kept):
+        robust_scores = cands.scores[pool.index]
+    report.stage("robustness", len(pool), int((robust > 0).sum()), perturbations=config.robustness.perturbations)
+    return dataclasses.replace(pool, robustness=robust, robust_scores=robust_scores, friction_cone=cone)
+
+
+def _ranking(cands: Candidates, checked: Checked, pool: Pool, config: DetectorConfig, report: _Report) -> Pool:
+    """The pool re-ranked by ``ranking.key`` and spread: the grasps returned, best first."""
+    ranking = config.ranking
+    keys = pool.robust_scores
+    if ranking.key == "confidence" and len(pool):
         from .confidence import predict
 
-        keys = predict(cands.scores[kept], robust, cands.completed[kept], cands.widths[kept], cands.openings[kept],
-                       g.max_opening)
-    steady = np.flatnonzero(robust >= config.robustness.min_robustness)
-    final = steady[spread(kept_poses[steady], keys[steady], config.ranking, radius,
-                          None if groups_kept is None else groups_kept[steady])]
-    n_pool = len(kept)
-    kept, kept_poses, robust, robust_scores, cone, targets = (
-        a[final] for a in (kept, kept_poses, robust, robust_scores, cone, targets))
-    rep.stage("ranking", n_free, len(kept))
+        i = pool.index
+        keys = predict(cands.scores[i], pool.robustness, cands.completed[i], cands.widths[i], cands.openings[i],
+                       config.gripper.max_opening)
+    steady = np.flatnonzero(pool.robustness >= config.robustness.min_robustness)
+    groups = pool.object_ids[steady] if ranking.per_object else None
+    ranked = pool.take(steady[spread(pool.grasps2world[steady], keys[steady], ranking, checked.radius, groups)])
+    report.stage("ranking", checked.n_free, len(ranked))
+    return ranked
 
-    rejected_idx = checked[verdict[checked] > 0][:REJECTED_KEPT]
-    result_rejected = {
-        "grasps2world": cands.poses(rejected_idx), "widths": cands.widths[rejected_idx],
-        "openings": cands.openings[rejected_idx], "scores": cands.scores[rejected_idx],
-        "reasons": [VERDICTS[v] for v in verdict[rejected_idx]],
-    }
-    if not len(kept):
-        if n_free == 0:
-            reason = "collision: every candidate that closed on two contacts hits the table or the cloud"
-        elif n_pool:
-            reason = (f"robustness: no grasp holds under {100 * config.robustness.min_robustness:.0f}% of poses "
-                      f"{1000 * config.robustness.translation:.0f} mm and "
-                      f"{np.degrees(config.robustness.rotation):.0f} deg off")
-        else:
-            reason = f"ranking: no grasp scores at least {config.ranking.min_score}"
-        res = empty(reason, plane)
-        res.rejected = result_rejected
-        return res
-    best = cands.take(kept)
+
+def _why_none(checked: Checked, pool: Pool, config: DetectorConfig) -> str:
+    """Why no grasp is left after ranking, by the first stage that let none through."""
+    if checked.n_free == 0:
+        return "collision: every candidate that closed on two contacts hits the table or the cloud"
+    if len(pool):
+        r = config.robustness
+        return (f"robustness: no grasp holds under {100 * r.min_robustness:.0f}% of poses {1000 * r.translation:.0f} mm "
+                f"and {np.degrees(r.rotation):.0f} deg off")
+    return f"ranking: no grasp scores at least {config.ranking.min_score}"
+
+
+def _contacts_of(surface: Surface, samples: Samples, cands: Candidates, ranked: Pool, config: DetectorConfig,
+                 report: _Report):
+    """``(contacts_world (k, 2, 3), contact_areas (k, 2), gravity_levers (k,))`` of the ranked
+    grasps: each pad's contact points found again by :func:`~normalgrasp.contacts.close_one` at the final pose."""
+    points_world, g = surface.points_world, config.gripper
+    best = cands.take(ranked.index)
     starts = best.sample_points()
-    contacts_world = np.zeros((len(kept), 2, 3))
-    areas, levers = np.zeros((len(kept), 2)), np.zeros(len(kept))
-    centroids = {int(t): points_world[point_objects == t].mean(axis=0) for t in np.unique(targets) if t >= 0}
+    k = len(ranked)
+    contacts_world, areas, levers = np.zeros((k, 2, 3)), np.zeros((k, 2)), np.zeros(k)
+    centroids = {int(t): points_world[surface.object_ids == t].mean(axis=0) for t in np.unique(ranked.object_ids) if t >= 0}
     disagree = []
-    for r in range(len(kept)):
-        T = kept_poses[r]
+    for r in range(k):
+        T = ranked.grasps2world[r]
         _, _, _, left, right = close_one(points_world, starts[r], T[:3, 0], T[:3, 1], T[:3, 2],
-                                         widths[best.width_index[r]], g, config.contacts)
+                                         samples.widths[best.width_index[r]], g, config.contacts)
         for pad, side, sign in ((0, left, -1.0), (1, right, 1.0)):
             if len(side):
                 contacts_world[r, pad] = points_world[side].mean(axis=0)
@@ -528,16 +455,33 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
                 contacts_world[r, pad] = T[:3, 3] + sign * 0.5 * best.widths[r] * T[:3, 0]
                 areas[r, pad] = np.nan
                 disagree.append(r + 1)
-        levers[r] = gravity_lever(T, contacts_world[r], centroids.get(int(targets[r]), T[:3, 3]), up)
+        levers[r] = gravity_lever(T, contacts_world[r], centroids.get(int(ranked.object_ids[r]), T[:3, 3]), samples.up_world)
     if disagree:
         ranks = sorted(set(disagree))
-        notes.append(f"internal: the reference closing found no contact under a pad of grasp(s) {ranks} that the "
-                     "kernel closed on; their contacts are the kernel's, on the closing axis (please report it)")
-    return GraspResult(kept_poses, best.widths, best.openings, best.scores, contacts_world,
-                       np.maximum(targets, 0), None, rep.stages, config,
-                       cloud.source, plane, cloud.camera_position_world, result_rejected,
-                       robustness=robust, robust_scores=robust_scores, guessed_contacts=best.completed,
-                       friction_cone=cone, contact_areas=areas, gravity_levers=levers, warnings=notes)
+        report.warnings.append(f"internal: the reference closing found no contact under a pad of grasp(s) {ranks} that the "
+                               "kernel closed on; their contacts are the kernel's, on the closing axis (please report it)")
+    return contacts_world, areas, levers
+
+
+def _result(cloud: Cloud, scene: Scene, config: DetectorConfig, report: _Report, reason: "str | None",
+            rejected: "dict | None" = None, cands: "Candidates | None" = None, ranked: "Pool | None" = None,
+            contacts=None) -> GraspResult:
+    """The :class:`GraspResult` of a detection: the ``ranked`` grasps of ``cands`` with their
+    ``contacts`` (:func:`_contacts_of`), or none and the ``reason``."""
+    plane = scene.plane.to_list() if scene.plane is not None else None
+    if ranked is None:
+        z = np.zeros((0,))
+        return GraspResult(np.zeros((0, 4, 4)), z, z, z, np.zeros((0, 2, 3)), np.zeros(0, np.int64), reason,
+                           report.stages, config, cloud.source, plane, cloud.camera_position_world, rejected or {},
+                           warnings=report.warnings)
+    best = cands.take(ranked.index)
+    contacts_world, areas, levers = contacts
+    return GraspResult(ranked.grasps2world, best.widths, best.openings, best.scores, contacts_world,
+                       np.maximum(ranked.object_ids, 0), None, report.stages, config, cloud.source, plane,
+                       cloud.camera_position_world, rejected, robustness=ranked.robustness,
+                       robust_scores=ranked.robust_scores, guessed_contacts=best.completed,
+                       friction_cone=ranked.friction_cone, contact_areas=areas, gravity_levers=levers,
+                       warnings=report.warnings)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -183,7 +183,7 @@ def create_app(settings: Settings):
 
     from . import __version__
     from .config import load_config
-    from .pipeline import SCHEMA
+    from .result import SCHEMA
 
     base = load_config(settings.config, gripper=settings.gripper)
     pool = WorkerPool(settings, base)

@@ -1,5 +1,5 @@
 """What a view draws: grasps, rejected candidates, table plane and cloud, from a
-:class:`~normalgrasp.pipeline.GraspResult` or from the content of a grasps.json file.
+:class:`~normalgrasp.result.GraspResult` or from the content of a grasps.json file.
 
 Both viewers (:mod:`.html`, :mod:`.png`) draw in a *view frame*: origin at the centre of
 the grasps, z up along the table normal (world z when there is no table), so that a
