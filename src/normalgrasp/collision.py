@@ -27,7 +27,7 @@ from enum import IntEnum
 
 import numpy as np
 
-BOXES = ("palm", "finger_left", "finger_right")
+from .gripper import Hand
 
 
 class Verdict(IntEnum):
@@ -159,58 +159,19 @@ def palm_occluded(grasps2world: np.ndarray, gripper, free_space, params: Collisi
 
 def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams, margins: bool = True):
     """Centres and half sizes ``(n, 3, 3)`` of the palm and the two swept fingers, gripper frame,
-    grown by the clearance margins (``margins=False``: the hand itself)."""
-    centres, halves = _swept_boxes(gripper, widths, openings, params)
-    if margins:
-        palm, finger, back = params.palm_margin, params.finger_margin, params.pad_back_margin
-        halves[:, 0] += palm
-        # the fingers grow beside (y), ahead (z, the fingertips) and behind the pads (outward x);
-        # their inner faces stay at the contacts
-        halves[:, 1:, 0] += 0.5 * back
-        halves[:, 1:, 1] += finger
-        halves[:, 1:, 2] += 0.5 * finger
-        centres[:, 1, 0] -= 0.5 * back
-        centres[:, 2, 0] += 0.5 * back
-        centres[:, 1:, 2] += 0.5 * finger
-    return centres, halves
+    grown by the clearance margins (``margins=False``: the hand itself): :meth:`~normalgrasp.gripper.Hand.checked`."""
+    return gripper.hand.checked(widths, openings, params, margins)
 
 
 def open_hand_boxes(gripper, openings: np.ndarray, params: CollisionParams):
-    """Centres and half sizes ``(n, 3, 3)`` of the palm (extended back along the approach) and the
-    two fingers held open at ``openings``, gripper frame, without margins: the hand on its way in."""
-    openings = np.asarray(openings, dtype=float)
-    centres, halves = _swept_boxes(gripper, openings - 2 * params.contact_tolerance, openings, params)
-    return centres, halves
+    """The hand on its way in, fingers open at ``openings``: :meth:`~normalgrasp.gripper.Hand.open`."""
+    return gripper.hand.open(openings, params)
 
 
 def plane_clearances(params: CollisionParams) -> np.ndarray:
-    """How far (m) above the table plane each of the boxes of :func:`hand_boxes` must stay:
-    the palm its margin (at least ``plane_clearance``), the fingers ``plane_clearance``."""
-    return np.array([max(params.plane_clearance, params.palm_margin), params.plane_clearance, params.plane_clearance])
-
-
-def _swept_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams):
-    n = len(widths)
-    t, ph = gripper.finger_thickness, gripper.pad_height
-    palm = np.asarray(gripper.palm_size)
-    front = gripper.palm_front_z
-    centres = np.zeros((n, 3, 3))
-    halves = np.zeros((n, 3, 3))
-    palm_depth = palm[2] + params.approach_distance
-    centres[:, 0] = [0.0, 0.0, front - 0.5 * palm_depth]
-    halves[:, 0] = [0.5 * palm[0], 0.5 * palm[1], 0.5 * palm_depth]
-    outer = 0.5 * openings + t
-    inner = 0.5 * widths + params.contact_tolerance
-    finger_x = 0.5 * (outer + inner)
-    finger_half = np.stack([0.5 * (outer - inner),
-                            np.full(n, 0.5 * max(gripper.finger_depth, gripper.pad_width)),
-                            np.full(n, 0.5 * (0.5 * ph - front))], axis=1)
-    finger_z = 0.5 * (0.5 * ph + front)
-    centres[:, 1] = np.stack([-finger_x, np.zeros(n), np.full(n, finger_z)], axis=1)
-    centres[:, 2] = np.stack([finger_x, np.zeros(n), np.full(n, finger_z)], axis=1)
-    halves[:, 1] = finger_half
-    halves[:, 2] = finger_half
-    return centres, halves
+    """How far (m) above the table plane each of the boxes of :func:`hand_boxes` must stay
+    (:meth:`~normalgrasp.gripper.Hand.plane_clearances`)."""
+    return Hand.plane_clearances(params)
 
 
 def boxes_world(grasps2world: np.ndarray, centres: np.ndarray):

@@ -28,11 +28,18 @@ gripper file may leave them out, and only the MoveIt export reads them:
 * ``finger_joint_map = [[width, q1, q2, ...], ...]``: the joint positions at each opening
   between the pads (m), one row per opening, widths increasing from 0 to at least
   ``max_opening``; positions in between are interpolated linearly. Needed with ``finger_joints``.
+
+:class:`Hand` is the one model of the hand built from these numbers: the five boxes, the
+volumes the collision test checks (the fingers swept from the opening in to the contacts, the
+palm extended back along the approach, both grown by the clearance margins), the line drawing
+the pictures show, and :func:`box_corners`. Collision, the viewers and the simulated hand and
+random planner all take their boxes from it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -45,6 +52,11 @@ from .errors import ConfigError
 
 PRESETS = ("thesis", "short", "franka", "robotiq-2f85")
 OPTIONAL = ("tcp_offset", "finger_joints", "finger_joint_map")  # fields a gripper file may leave out
+BOX_NAMES = ("palm", "finger_left", "finger_right", "pad_left", "pad_right")
+CHECKED_NAMES = ("palm", "finger_left", "finger_right")  # the volumes of Hand.checked
+CORNER_SIGNS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # (8, 3): x slowest, z fastest
+OUTLINE_SEGMENTS = ("finger_left", "finger_right", "palm_bar", "wrist")
+WRIST_FRACTION = 0.5  # the wrist stem of the outline is this fraction of the palm's depth (z) long
 
 
 @dataclass(frozen=True)
@@ -159,19 +171,14 @@ class GripperGeometry:
         """z of the palm's front face in the gripper frame."""
         return -(0.5 * self.pad_height + self.finger_length)
 
+    @property
+    def hand(self) -> "Hand":
+        """The :class:`Hand` of this gripper: its boxes and checked volumes."""
+        return Hand(self)
+
     def boxes(self, opening: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """The five boxes at ``opening`` as ``name -> (centre (3,), size (3,))`` in the gripper frame."""
-        t, L, ph = self.finger_thickness, self.finger_length, self.pad_height
-        xo = 0.5 * (opening + t)
-        zf = -0.5 * (ph + L)
-        palm = np.array(self.palm_size)
-        return {
-            "palm": (np.array([0.0, 0.0, self.palm_front_z - 0.5 * palm[2]]), palm),
-            "finger_left": (np.array([-xo, 0.0, zf]), np.array([t, self.finger_depth, L])),
-            "finger_right": (np.array([xo, 0.0, zf]), np.array([t, self.finger_depth, L])),
-            "pad_left": (np.array([-xo, 0.0, 0.0]), np.array([t, self.pad_width, ph])),
-            "pad_right": (np.array([xo, 0.0, 0.0]), np.array([t, self.pad_width, ph])),
-        }
+        """The five boxes at ``opening`` (:meth:`Hand.boxes`)."""
+        return self.hand.boxes(opening)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -217,3 +224,115 @@ def gripper_from_dict(data: dict, where: str) -> GripperGeometry:
     if missing:
         raise ConfigError(f"{where}: fields missing: {', '.join(missing)} (a gripper gives every field)")
     return GripperGeometry(**values)
+
+
+def box_corners(centres: np.ndarray, halves: np.ndarray) -> np.ndarray:
+    """The 8 corners ``(..., 8, 3)`` of boxes of ``centres (..., 3)`` and half sizes ``halves
+    (..., 3)``, in the boxes' own frame: corner ``i`` has the signs of :data:`CORNER_SIGNS` ``[i]``."""
+    return np.asarray(centres)[..., None, :] + CORNER_SIGNS * np.asarray(halves)[..., None, :]
+
+
+@dataclass(frozen=True)
+class Hand:
+    """The hand of ``gripper`` as boxes in the gripper frame (metres; x closing, z approach,
+    origin between the pads at the pads' centre).
+
+    ``params`` below is the collision stage's :class:`~normalgrasp.collision.CollisionParams`
+    (its ``approach_distance``, ``contact_tolerance``, margins and ``plane_clearance``).
+    """
+
+    gripper: GripperGeometry
+
+    def boxes(self, opening: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The five boxes at ``opening`` as ``name -> (centre (3,), size (3,))``, in
+        :data:`BOX_NAMES` order (see the module docstring)."""
+        g = self.gripper
+        t, L, ph = g.finger_thickness, g.finger_length, g.pad_height
+        xo = 0.5 * (opening + t)
+        zf = -0.5 * (ph + L)
+        palm = np.array(g.palm_size)
+        return {
+            "palm": (np.array([0.0, 0.0, g.palm_front_z - 0.5 * palm[2]]), palm),
+            "finger_left": (np.array([-xo, 0.0, zf]), np.array([t, g.finger_depth, L])),
+            "finger_right": (np.array([xo, 0.0, zf]), np.array([t, g.finger_depth, L])),
+            "pad_left": (np.array([-xo, 0.0, 0.0]), np.array([t, g.pad_width, ph])),
+            "pad_right": (np.array([xo, 0.0, 0.0]), np.array([t, g.pad_width, ph])),
+        }
+
+    def corners(self, openings: np.ndarray) -> np.ndarray:
+        """``(k, 5, 8, 3)`` corners of the five boxes (:data:`BOX_NAMES` order) at each of ``openings (k,)``."""
+        out = np.zeros((len(openings), len(BOX_NAMES), 8, 3))
+        for i, opening in enumerate(openings):
+            boxes = self.boxes(float(opening))
+            out[i] = box_corners(np.stack([boxes[n][0] for n in BOX_NAMES]), 0.5 * np.stack([boxes[n][1] for n in BOX_NAMES]))
+        return out
+
+    def checked(self, widths: np.ndarray, openings: np.ndarray, params, margins: bool = True):
+        """Centres and half sizes ``(n, 3, 3)`` of the volumes the collision test checks
+        (:data:`CHECKED_NAMES`) for contacts ``widths (n,)`` apart and the fingers opened to
+        ``openings (n,)``: the palm extended back along the approach by ``approach_distance``, and
+        each finger (body and pad) swept from its open position in to ``contact_tolerance`` short
+        of its contact, from the fingertips back to the palm. ``margins``: grown by the clearance
+        margins, the palm by ``palm_margin`` all round, the fingers by ``finger_margin`` beside (y)
+        and ahead of them (z, the fingertips) and by ``pad_back_margin`` behind the pads (outward
+        x), their inner faces staying at the contacts; ``margins=False``: the hand itself."""
+        g = self.gripper
+        n = len(widths)
+        t, ph = g.finger_thickness, g.pad_height
+        palm = np.asarray(g.palm_size)
+        front = g.palm_front_z
+        centres = np.zeros((n, 3, 3))
+        halves = np.zeros((n, 3, 3))
+        palm_depth = palm[2] + params.approach_distance
+        centres[:, 0] = [0.0, 0.0, front - 0.5 * palm_depth]
+        halves[:, 0] = [0.5 * palm[0], 0.5 * palm[1], 0.5 * palm_depth]
+        outer = 0.5 * openings + t
+        inner = 0.5 * widths + params.contact_tolerance
+        finger_x = 0.5 * (outer + inner)
+        finger_half = np.stack([0.5 * (outer - inner),
+                                np.full(n, 0.5 * max(g.finger_depth, g.pad_width)),
+                                np.full(n, 0.5 * (0.5 * ph - front))], axis=1)
+        finger_z = 0.5 * (0.5 * ph + front)
+        centres[:, 1] = np.stack([-finger_x, np.zeros(n), np.full(n, finger_z)], axis=1)
+        centres[:, 2] = np.stack([finger_x, np.zeros(n), np.full(n, finger_z)], axis=1)
+        halves[:, 1] = finger_half
+        halves[:, 2] = finger_half
+        if margins:
+            palm_margin, finger, back = params.palm_margin, params.finger_margin, params.pad_back_margin
+            halves[:, 0] += palm_margin
+            halves[:, 1:, 0] += 0.5 * back
+            halves[:, 1:, 1] += finger
+            halves[:, 1:, 2] += 0.5 * finger
+            centres[:, 1, 0] -= 0.5 * back
+            centres[:, 2, 0] += 0.5 * back
+            centres[:, 1:, 2] += 0.5 * finger
+        return centres, halves
+
+    def open(self, openings: np.ndarray, params):
+        """Centres and half sizes ``(n, 3, 3)`` of the hand on its way in: the checked volumes
+        without margins with both fingers held open at ``openings (n,)``."""
+        openings = np.asarray(openings, dtype=float)
+        return self.checked(openings - 2 * params.contact_tolerance, openings, params, margins=False)
+
+    @staticmethod
+    def plane_clearances(params) -> np.ndarray:
+        """``(3,)`` how far (m) above the table plane each volume of :meth:`checked` must stay:
+        the palm its margin (at least ``plane_clearance``), the fingers ``plane_clearance``."""
+        return np.array([max(params.plane_clearance, params.palm_margin), params.plane_clearance, params.plane_clearance])
+
+    def outline(self, openings: np.ndarray) -> np.ndarray:
+        """The hand as a line drawing at each of ``openings (k,)``, as GPD and graspnetAPI draw
+        hands: ``(k, 4, 2, 3)`` segment end points in the gripper frame, in :data:`OUTLINE_SEGMENTS`
+        order. The fingers' centre lines run from the fingertips ``(-+(opening + finger_thickness) / 2,
+        0, fingertip_z)`` back to the palm's front face (``z = palm_front_z``); the palm bar joins
+        them there, left to right; the wrist runs from the bar's middle back along -z for
+        :data:`WRIST_FRACTION` of the palm's depth."""
+        g = self.gripper
+        x = 0.5 * (np.asarray(openings, dtype=float) + g.finger_thickness)  # (k,) finger centre lines
+        front, tip = g.palm_front_z, g.fingertip_z
+        local = np.zeros((len(x), len(OUTLINE_SEGMENTS), 2, 3))
+        local[:, 0, :, 0], local[:, 0, :, 2] = -x[:, None], (tip, front)
+        local[:, 1, :, 0], local[:, 1, :, 2] = x[:, None], (tip, front)
+        local[:, 2, :, 0], local[:, 2, :, 2] = np.stack([-x, x], axis=1), front
+        local[:, 3, :, 2] = (front, front - WRIST_FRACTION * g.palm_size[2])
+        return local

@@ -1,4 +1,4 @@
-"""The free-floating parallel-jaw hand, built from the detector's own :class:`GripperGeometry` boxes.
+"""The free-floating parallel-jaw hand, built from the detector's own boxes (:class:`~normalgrasp.gripper.Hand`).
 
 Bodies (MJCF), all in the gripper frame of :mod:`normalgrasp.frames` (x closing, z approach,
 origin between the pads):
@@ -33,7 +33,7 @@ def _v(a) -> str:
 
 def hand_xml(gripper: GripperGeometry, params: SimParams) -> dict:
     """MJCF fragments ``{'worldbody', 'equality', 'tendon', 'actuator'}`` of the hand."""
-    boxes = gripper.boxes(0.0)  # at zero opening the finger bodies' frames coincide with the hand's
+    boxes = gripper.hand.boxes(0.0)  # at zero opening the finger bodies' frames coincide with the hand's
     p = params
     contact = (f'friction="{p.pad_friction} {p.torsional_friction} {p.rolling_friction}" condim="{p.condim}" priority="1" '
                f'solref="{_v(p.hand_solref)}" solimp="{_v(p.hand_solimp)}"')

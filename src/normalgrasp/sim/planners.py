@@ -16,7 +16,7 @@ import numpy as np
 from ..config import DetectorConfig
 from ..errors import ConfigError
 from ..frames import invert_transform, matrix_from_quaternion_wxyz, transform_points
-from ..reference import box_corners
+from ..gripper import box_corners
 from .sensor import SensedCloud
 
 PLANNERS = ("normalgrasp", "random")
@@ -107,7 +107,7 @@ def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.rand
         return _random_plan(np.zeros((0, 4, 4)), g.max_opening, "random: no point above the table", time.perf_counter() - t0)
     centres = candidates[rng.integers(len(candidates), size=RANDOM_TRIES)]
     rotations = _random_rotations(RANDOM_TRIES, rng)
-    boxes = g.boxes(g.max_opening)
+    boxes = g.hand.boxes(g.max_opening)
     near = points[np.linalg.norm(points - candidates.mean(axis=0), axis=1) < HAND_REACH]
     kept = []
     for i in range(RANDOM_TRIES):

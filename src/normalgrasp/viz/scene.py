@@ -15,19 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..gripper import GripperGeometry
+from ..gripper import GripperGeometry, box_corners as box_corners_local
 from ..ranking import band, band_color
 
-BOX_NAMES = ("palm", "finger_left", "finger_right", "pad_left", "pad_right")
-CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float) * 0.5
 BOX_FACES = ((0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3))  # corner indices, outward
 BOX_EDGES = ((0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7))
 REASON_COLORS = {"below table plane": (0.85, 0.2, 0.2), "hand hits points": (0.55, 0.55, 0.55),
                  "far pad in occluded space": (0.6, 0.3, 0.8), "palm in occluded space": (0.8, 0.4, 0.7),
                  "outside approach cone": (0.2, 0.5, 0.9)}
 OTHER_REASON_COLOR = (0.55, 0.55, 0.55)
-HAND_SEGMENTS = ("finger_left", "finger_right", "palm_bar", "wrist")
-WRIST_FRACTION = 0.5  # the wrist stem of a hand outline is this fraction of the palm's depth (z) long
 TABLE_BAND_M = 0.01  # points at most this far above the table plane are the table's
 TABLE_GREY = (0.68, 0.68, 0.68)
 
@@ -163,45 +159,48 @@ def scene_from_dict(data: dict, cloud=None, source: str = "grasps.json") -> Scen
 
 
 def box_corners(gripper: GripperGeometry, grasps2world: np.ndarray, openings: np.ndarray) -> np.ndarray:
-    """Corners of each grasp's five boxes (:data:`BOX_NAMES` order) at its opening.
+    """Corners of each grasp's five boxes (:data:`~normalgrasp.gripper.BOX_NAMES` order) at its opening.
 
     grasps2world : (k, 4, 4) gripper2world poses; openings : (k,) metres.
     Returns (k, 5, 8, 3) corners in the world frame, metres; corner ``i`` has the signs of
-    :data:`CORNER_SIGNS` ``[i]`` in the gripper frame, so :data:`BOX_FACES` and :data:`BOX_EDGES` index it.
+    :data:`~normalgrasp.gripper.CORNER_SIGNS` ``[i]`` in the gripper frame, so :data:`BOX_FACES`
+    and :data:`BOX_EDGES` index it.
     """
-    out = np.zeros((len(grasps2world), len(BOX_NAMES), 8, 3))
-    for i, (T, opening) in enumerate(zip(grasps2world, openings)):
-        boxes = gripper.boxes(float(opening))
-        local = np.stack([boxes[name][0] + CORNER_SIGNS * boxes[name][1] for name in BOX_NAMES])
-        out[i] = local @ T[:3, :3].T + T[:3, 3]
-    return out
+    return _to_world(grasps2world, gripper.hand.corners(np.asarray(openings, dtype=float).reshape(-1)))
+
+
+def checked_corners(gripper: GripperGeometry, collision, grasps2world: np.ndarray, widths: np.ndarray,
+                    openings: np.ndarray) -> np.ndarray:
+    """Corners ``(k, 3, 8, 3)`` (world frame, metres) of the volumes the collision stage checked
+    for each grasp (:meth:`~normalgrasp.gripper.Hand.checked` with the margins of ``collision``, a
+    :class:`~normalgrasp.collision.CollisionParams`): the palm extended back along the approach
+    and the two fingers swept from the opening in to the contacts; corners ordered as in
+    :func:`box_corners`."""
+    centres, halves = gripper.hand.checked(np.asarray(widths, dtype=float), np.asarray(openings, dtype=float), collision)
+    return _to_world(grasps2world, box_corners_local(centres, halves))
+
+
+def _to_world(grasps2world: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """Points ``local (k, ..., 3)`` in each of ``grasps2world (k, 4, 4)``'s gripper frames, in the world frame."""
+    T = np.asarray(grasps2world, dtype=float).reshape(-1, 4, 4)
+    flat = local.reshape(len(T), -1, 3)
+    return (flat @ T[:, :3, :3].transpose(0, 2, 1) + T[:, None, :3, 3]).reshape(local.shape)
 
 
 def hand_outline_segments(gripper: GripperGeometry, grasps2world: np.ndarray, openings: np.ndarray) -> np.ndarray:
-    """Each grasp's hand as a line drawing at its opening, as GPD and graspnetAPI draw hands.
-
-    In the gripper frame (x closing, z approach, origin the grasp centre), the segments are, in
-    :data:`HAND_SEGMENTS` order: the centre lines of the left and right fingers from the
-    fingertips ``(-(opening + finger_thickness) / 2, 0, fingertip_z)`` and ``(+..., 0, fingertip_z)``
-    back to the palm's front face (``z = palm_front_z``); the palm bar joining the two fingers
-    there; and the wrist, from the bar's middle back along -z for :data:`WRIST_FRACTION` of the
-    palm's depth (``palm_size[2]``).
+    """Each grasp's hand as a line drawing at its opening (:meth:`~normalgrasp.gripper.Hand.outline`:
+    the two fingers' centre lines from the fingertips back to the palm's face, the palm bar, the wrist).
 
     grasps2world : (k, 4, 4) gripper2world poses; openings : (k,) metres.
-    Returns (k, 4, 2, 3) segment end points in the world frame, metres; each finger segment
-    starts at its fingertip, the bar runs from left to right, the wrist from the bar backwards.
+    Returns (k, 4, 2, 3) segment end points in the world frame, metres, in
+    :data:`~normalgrasp.gripper.OUTLINE_SEGMENTS` order; each finger segment starts at its
+    fingertip, the bar runs from left to right, the wrist from the bar backwards.
     """
     grasps2world = np.asarray(grasps2world, dtype=float).reshape(-1, 4, 4)
     openings = np.asarray(openings, dtype=float).reshape(-1)
     if len(openings) != len(grasps2world):
         raise InputError(f"openings must have one entry per pose ({len(grasps2world)}), got {len(openings)}")
-    x = 0.5 * (openings + gripper.finger_thickness)  # (k,) finger centre lines
-    front, tip = gripper.palm_front_z, gripper.fingertip_z
-    local = np.zeros((len(openings), len(HAND_SEGMENTS), 2, 3))
-    local[:, 0, :, 0], local[:, 0, :, 2] = -x[:, None], (tip, front)
-    local[:, 1, :, 0], local[:, 1, :, 2] = x[:, None], (tip, front)
-    local[:, 2, :, 0], local[:, 2, :, 2] = np.stack([-x, x], axis=1), front
-    local[:, 3, :, 2] = (front, front - WRIST_FRACTION * gripper.palm_size[2])
+    local = gripper.hand.outline(openings)
     return np.einsum("kij,ksej->ksei", grasps2world[:, :3, :3], local) + grasps2world[:, None, None, :3, 3]
 
 
