@@ -131,3 +131,18 @@ def test_viewer_shows_rejected_candidates_on_request(browser, page):
     assert browser.execute_script("return window.normalgraspViewer.rejectedDrawn") > 0
     reasons = {e.get_attribute("data-reason") for e in browser.find_elements(By.CSS_SELECTOR, "li.ng-reject")}
     assert reasons <= {"below table plane", "hand hits points", "palm in occluded space"} and reasons
+
+
+def test_viewer_shows_the_checked_volume_on_request(browser, page):
+    path, grasps, _, _ = page
+    browser.get(path.as_uri())
+    wait_for(browser, lambda s: s["ready"])
+    assert browser.execute_script("return window.normalgraspViewer.checkedDrawn") == 0
+    frames = viewer(browser)["frames"]
+    browser.find_element("id", "ng-toggle-checked").click()
+    wait_for(browser, lambda s: s["frames"] > frames)
+    assert browser.execute_script("return window.normalgraspViewer.checkedDrawn") == len(grasps)
+    frames = viewer(browser)["frames"]
+    browser.execute_script("window.normalgraspViewer.highlight(1)")
+    wait_for(browser, lambda s: s["highlighted"] == 1 and s["frames"] > frames)
+    assert browser.execute_script("return window.normalgraspViewer.checkedDrawn") == 1  # the highlighted grasp's only

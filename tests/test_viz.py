@@ -132,6 +132,36 @@ def test_html_is_self_contained(detection, tmp_path):
     assert data["plane"] is not None
 
 
+def test_html_carries_each_grasps_checked_volume(detection):
+    """The viewer's checked volume of each grasp is the collision stage's: the palm's path and the
+    swept fingers with their margins (Hand.checked), in the view frame."""
+    result, cloud = detection
+    scene = scene_from_result(result, cloud)
+    data = json.loads(re.search(r'id="ng-data">(.*?)</script>', html_document(scene), re.S).group(1))
+    to_view = world2view(scene)
+    centres, halves = result.config.gripper.hand.checked(result.widths, result.openings, result.config.collision)
+    for g, T, c, h in zip(data["grasps"], result.grasps2world, centres, halves):
+        corners_world = (np.asarray(g["checked"]).reshape(3, 8, 3) - to_view[:3, 3]) @ to_view[:3, :3]
+        local = (corners_world - T[:3, 3]) @ T[:3, :3]  # in the gripper frame
+        np.testing.assert_allclose(local.mean(axis=1), c, atol=2e-5)
+        np.testing.assert_allclose(np.ptp(local, axis=1), 2 * h, atol=2e-5)
+    assert np.all(halves[:, 0, 2] > 0.5 * (result.config.gripper.palm_size[2] + result.config.collision.approach_distance))
+
+
+def test_checked_volume_comes_from_the_json_config_or_not_at_all(detection):
+    result, _ = detection
+    data = result.to_dict()
+    assert scene_from_dict(data).collision == result.config.collision
+    data["meta"]["config"]["collision"]["palm_margin"] = "wide"
+    with pytest.raises(InputError, match="palm_margin"):
+        scene_from_dict(data)
+    del data["meta"]["config"]["collision"]
+    scene = scene_from_dict(data)
+    assert scene.collision is None
+    page = json.loads(re.search(r'id="ng-data">(.*?)</script>', html_document(scene), re.S).group(1))
+    assert all(g["checked"] is None for g in page["grasps"])
+
+
 def test_html_colours_the_table_grey(detection):
     result, cloud = detection
     scene = scene_from_result(result, cloud)

@@ -9,8 +9,9 @@ Drag to orbit, shift-drag or right-drag to pan, wheel to zoom, double-click to r
 
 For tests and scripting the page sets ``window.normalgraspViewer`` with ``ready``,
 ``grippersDrawn`` (kept grippers with at least one visible pixel in the last frame),
-``rejectedDrawn``, ``pointsDrawn``, ``frames``, ``highlighted`` (rank, 1-based, or null) and
-the methods ``highlight(rank | null)`` and ``showRejected(bool)``.
+``rejectedDrawn``, ``checkedDrawn`` (kept grasps whose checked volume, :func:`~.scene.checked_corners`,
+drew a pixel), ``pointsDrawn``, ``frames``, ``highlighted`` (rank, 1-based, or null) and the methods
+``highlight(rank | null)``, ``showRejected(bool)`` and ``showChecked(bool)``.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ import numpy as np
 from ..errors import InputError
 from ..io import write_atomic
 from ..ranking import BANDS
-from .scene import (REASON_COLORS, TABLE_BAND_M, Scene, box_corners, point_colors, point_spacing, subsample, table_z,
-                    view_direction, world2view)
+from .scene import (REASON_COLORS, TABLE_BAND_M, Scene, box_corners, checked_corners, point_colors, point_spacing,
+                    subsample, table_z, view_direction, world2view)
 
 MAX_POINTS = 60_000
 MAX_NORMALS = 4_000
@@ -67,10 +68,15 @@ def _payload(scene: Scene, max_points: int) -> dict:
 
     corners = view(box_corners(scene.gripper, scene.grasps2world, scene.openings)).reshape(-1, 5 * 8 * 3)
     rejected = view(box_corners(scene.gripper, scene.rejected2world, scene.rejected_openings)).reshape(-1, 5 * 8 * 3)
+    checked = None
+    if scene.collision is not None:
+        checked = view(checked_corners(scene.gripper, scene.collision, scene.grasps2world, scene.widths,
+                                       scene.openings)).reshape(-1, 3 * 8 * 3)
     grasps = [{
         "rank": i + 1, "score": round(float(scene.scores[i]), 4), "band": b,
         "widthMm": round(1000 * float(scene.widths[i]), 1), "color": _rgb255(c),
         "centre": _rounded(view(scene.grasps2world[i, :3, 3])[0]), "corners": _rounded(corners[i]),
+        "checked": None if checked is None else _rounded(checked[i]),
     } for i, (b, c) in enumerate(zip(scene.bands, scene.band_colors))]
     rejects = [{
         "score": round(float(scene.rejected_scores[i]), 4), "reason": scene.rejected_reasons[i],

@@ -14,7 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..collision import CollisionParams
+from ..configfile import checked
+from ..errors import ConfigError, InputError
 from ..gripper import GripperGeometry, box_corners as box_corners_local
 from ..ranking import band, band_color
 
@@ -41,6 +43,8 @@ class Scene:
     camera_position_world : (3,) the sensor's position, or None
     reason : why there is no grasp, or None
     points_world : (n, 3) or None; colors : (n, 3) in [0, 1] or None; normals_world : (n, 3) or None
+    collision : the :class:`~normalgrasp.collision.CollisionParams` the grasps were checked with
+        (the checked volumes a view can show, :func:`checked_corners`), or None
     """
 
     title: str
@@ -59,6 +63,7 @@ class Scene:
     points_world: "np.ndarray | None" = None
     colors: "np.ndarray | None" = None
     normals_world: "np.ndarray | None" = None
+    collision: "CollisionParams | None" = None
 
     @property
     def bands(self) -> list:
@@ -93,6 +98,7 @@ def scene_from_result(result, cloud=None) -> Scene:
         plane=None if result.plane is None else np.asarray(result.plane, dtype=float),
         camera_position_world=_camera(result.camera_position_world),
         reason=result.reason,
+        collision=result.config.collision,
         **_cloud_fields(cloud),
     )
 
@@ -154,6 +160,7 @@ def scene_from_dict(data: dict, cloud=None, source: str = "grasps.json") -> Scen
         plane=None if plane is None else _numbers(plane, source, "table_plane"),
         camera_position_world=_camera(meta.get("camera_position")),
         reason=data.get("reason"),
+        collision=_collision((meta.get("config") or {}).get("collision"), source),
         **_cloud_fields(cloud),
     )
 
@@ -311,6 +318,16 @@ def _cloud_fields(cloud) -> dict:
         return {}
     return {"points_world": np.asarray(cloud.points_world, dtype=float), "colors": cloud.colors,
             "normals_world": cloud.normals_world}
+
+
+def _collision(fields, source: str) -> "CollisionParams | None":
+    """The collision parameters of a grasps.json's ``meta.config.collision``, None when it has none."""
+    if fields is None:
+        return None
+    try:
+        return CollisionParams(**checked(CollisionParams, fields, f"{source}: meta.config.collision"))
+    except ConfigError as exc:
+        raise InputError(str(exc)) from None
 
 
 def _camera(position) -> "np.ndarray | None":

@@ -5,13 +5,14 @@
   var ctx = canvas.getContext("2d");
   var tip = document.getElementById("ng-tip");
   var BG = [30, 32, 38], NEAR = 1e-3, FOV = 45 * Math.PI / 180;
-  var show = { points: true, normals: false, plane: true, rejected: false };
+  var show = { points: true, normals: false, plane: true, rejected: false, checked: false };
   var state = { highlighted: null, hoverRejected: null };
   var api = window.normalgraspViewer = {
-    ready: false, frames: 0, grippersDrawn: 0, rejectedDrawn: 0, pointsDrawn: 0,
+    ready: false, frames: 0, grippersDrawn: 0, rejectedDrawn: 0, checkedDrawn: 0, pointsDrawn: 0,
     grasps: D.grasps.length, rejected: D.rejected.length, highlighted: null,
     highlight: function (rank) { setHighlight(rank); },
-    showRejected: function (on) { setToggle("rejected", !!on); }
+    showRejected: function (on) { setToggle("rejected", !!on); },
+    showChecked: function (on) { setToggle("checked", !!on); }
   };
 
   function decode(text, Type) {
@@ -137,9 +138,10 @@
     }
     return n;
   }
+  // the edges of every box of cs (24 numbers a box); returns the number of pixels written
   function wireGripper(B, cs, packed) {
     var n = 0;
-    for (var box = 0; box < 5; box++) {
+    for (var box = 0; box < cs.length / 24; box++) {
       for (var e = 0; e < 12; e++) {
         var a = corner(cs, box, EDGES[e][0]), b = corner(cs, box, EDGES[e][1]);
         var pa = project(B, a[0], a[1], a[2]), pb = project(B, b[0], b[1], b[2]);
@@ -230,12 +232,20 @@
     if (show.rejected) {
       D.rejected.forEach(function (g) { if (wireGripper(B, g.corners, abgr(g.color)) > 0) rejectedDrawn++; });
     }
+    // the volumes the collision test kept clear: the palm's path and the fingers swept in, with margins
+    var checkedDrawn = 0;
+    if (show.checked) {
+      D.grasps.forEach(function (g) {
+        if (g.checked && (h === null || g.rank === h) && wireGripper(B, g.checked, abgr(mix(g.color, [255, 255, 255], 0.5))) > 0) checkedDrawn++;
+      });
+    }
     if (D.plane && show.plane) drawPlane(B);
     ctx.putImageData(image, 0, 0);
     if (state.highlighted !== null) outline(B, D.grasps[state.highlighted - 1].corners, "#ffffff", 2);
     if (show.rejected && state.hoverRejected !== null) outline(B, D.rejected[state.hoverRejected].corners, "#ff6060", 2);
     api.grippersDrawn = drawn;
     api.rejectedDrawn = rejectedDrawn;
+    api.checkedDrawn = checkedDrawn;
     api.frames++;
     api.ready = true;
   }
@@ -263,6 +273,7 @@
   addToggle("normals", "normals", !!pnormal);
   addToggle("plane", "table plane", !!D.plane);
   addToggle("rejected", "rejected candidates (" + D.rejected.length + ")", D.rejected.length > 0);
+  addToggle("checked", "checked volume (palm path, swept fingers, margins)", D.grasps.some(function (g) { return !!g.checked; }));
 
   function swatch(c) { var s = document.createElement("span"); s.className = "ng-sw"; s.style.background = css(c); return s; }
   var list = document.getElementById("ng-list"), items = [];
