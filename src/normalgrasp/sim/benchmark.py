@@ -48,46 +48,28 @@ def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: in
     """
     if trials < 1:
         raise ConfigError(f"trials must be >= 1, got {trials}")
-    if workers < 1:
-        raise ConfigError(f"workers must be >= 1, got {workers}")
     if attempts < 1:
         raise ConfigError(f"attempts must be >= 1, got {attempts}")
     if mode not in MODES:
         raise ConfigError(f"mode must be one of {', '.join(MODES)}, got '{mode}'")
-    if planner not in PLANNERS:
-        raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}, got '{planner}'")
     config = detector_config(mode, config)
-    assets = load_assets(objects_dir, objects, params)
-    tasks = [(i, t) for i in range(len(assets)) for t in range(trials)]
 
-    def work(task):
+    def trial(assets, task):
         i, t = task
-        if planner == "normalgrasp":
-            warm_up(config)
         record = run_trial(assets[i], np.random.SeedSequence([seed, i, t]), mode, planner, attempts, params, sensor, config)
         record["trial"] = t
         return record
 
-    def crashed(task, why):
+    def crashed(assets, task, why):
         i, t = task
         return {"object": assets[i].name, "trial": t, "mode": mode, "planner": planner, "success": False,
                 "reason": "crash", "score": None, "band": None, "planner_reason": why, "attempts": []}
 
-    t0 = time.perf_counter()
-    records = _run_forked(tasks, work, crashed, workers, progress)
-    seconds = time.perf_counter() - t0
-    results = {
-        "schema": "normalgrasp.sim/1",
-        "meta": {
-            "version": __version__, "detector_fingerprint": detector_fingerprint(), "objects_dir": str(objects_dir), "mode": mode, "planner": planner,
-            "trials": trials, "seed": seed, "attempts": attempts, "workers": workers,
-            "seconds": round(seconds, 2),
-            "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts)} for o in assets},
-            "physics": params.to_dict(), "sensor": _plain(sensor), "detector": config.to_dict(),
-        },
-        "summary": summarise(records),
-        "trials": records,
-    }
+    assets, records, meta = run_episodes(
+        objects_dir, lambda assets: [(i, t) for i in range(len(assets)) for t in range(trials)], trial, crashed,
+        planner=planner, workers=workers, seed=seed, objects=objects, params=params, sensor=sensor, config=config,
+        progress=progress, mode=mode, run={"trials": trials, "attempts": attempts})
+    results = {"schema": "normalgrasp.sim/1", "meta": meta, "summary": summarise(records), "trials": records}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     images = trial_images(records, assets, seed, mode, config, params, sensor, out) if planner == "normalgrasp" else []
@@ -95,6 +77,38 @@ def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: in
     _write(out / "report.md", report_markdown(results) + _images_markdown(images))
     bar_chart(results, out / "success_rate.png")
     return results
+
+
+def run_episodes(objects_dir, tasks, episode, crashed, *, planner: str, workers: int, seed: int, objects, params: SimParams,
+                 sensor: SensorParams, config: DetectorConfig, progress, mode: str, run: dict, tables: "dict | None" = None) -> tuple:
+    """The harness of the single-object benchmark and of clutter removal: check the planner and
+    the workers, load the objects (before any worker forks), then run ``episode(assets, task)``
+    for every task of ``tasks(assets)`` in forked workers, ``workers`` at a time, each with the
+    detector warmed up (:func:`_run_forked`; ``crashed(assets, task, why)`` is the record of one
+    that crashed or timed out). Returns ``(assets, records, meta)``, ``meta`` the run's
+    ``results.json`` parameters: ``run`` (the protocol's counts) after the planner, ``tables``
+    (further parameter groups) before the physics, and the wall time of the episodes."""
+    if workers < 1:
+        raise ConfigError(f"workers must be >= 1, got {workers}")
+    if planner not in PLANNERS:
+        raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}, got '{planner}'")
+    assets = load_assets(objects_dir, objects, params)
+
+    def work(task):
+        if planner == "normalgrasp":
+            warm_up(config)
+        return episode(assets, task)
+
+    t0 = time.perf_counter()
+    records = _run_forked(tasks(assets), work, lambda task, why: crashed(assets, task, why), workers, progress)
+    meta = {
+        "version": __version__, "detector_fingerprint": detector_fingerprint(), "objects_dir": str(objects_dir),
+        "mode": mode, "planner": planner, **run, "seed": seed, "workers": workers,
+        "seconds": round(time.perf_counter() - t0, 2),
+        "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts)} for o in assets},
+        **(tables or {}), "physics": params.to_dict(), "sensor": _plain(sensor), "detector": config.to_dict(),
+    }
+    return assets, records, meta
 
 
 def load_assets(objects_dir, objects=None, params: SimParams = SimParams()) -> list:

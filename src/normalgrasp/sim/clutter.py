@@ -35,14 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
 from ..config import DetectorConfig
 from ..errors import ConfigError, optional
 from ..frames import transform_points
-from .benchmark import (_plain, _run_forked, _write, cloud_png, contact_rule_sentence, detector_fingerprint, load_assets,
-                        parameter_markdown, run_setup)
+from .benchmark import _plain, _write, cloud_png, contact_rule_sentence, parameter_markdown, run_episodes, run_setup
 from .params import SimParams
-from .planners import PLANNERS, plan, warm_up
+from .planners import plan
 from .scene import TABLE_HALF, Scene, centre_world, random_placement, seen_surface
 from .sensor import SensedCloud, SensorParams, mesh_scene, random_camera, sense
 from .trial import Outcome, execute
@@ -223,36 +221,20 @@ def run_clutter(objects_dir, scenes: int = 10, seed: int = 0, out_dir="results_c
     """
     if scenes < 1:
         raise ConfigError(f"scenes must be >= 1, got {scenes}")
-    if workers < 1:
-        raise ConfigError(f"workers must be >= 1, got {workers}")
-    if planner not in PLANNERS:
-        raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}, got '{planner}'")
     config = config or DetectorConfig()
-    assets = load_assets(objects_dir, objects, params)
 
-    def work(s):
-        if planner == "normalgrasp":
-            warm_up(config)
+    def episode(assets, s):
         return {"scene": s, **run_scene(assets, np.random.SeedSequence([seed, s]), planner, params, sensor, clutter, config)}
 
-    def crashed(s, why):
+    def crashed(assets, s, why):
         return {"scene": s, "objects": [], "stacked": [], "outside": [], "present": [], "cleared": [], "lost": [],
                 "attempts": [], "stop": "crash", "error": why}
 
-    t0 = time.perf_counter()
-    records = _run_forked(list(range(scenes)), work, crashed, workers, progress)
-    results = {
-        "schema": "normalgrasp.sim.clutter/1",
-        "meta": {
-            "version": __version__, "detector_fingerprint": detector_fingerprint(), "objects_dir": str(objects_dir),
-            "mode": "clutter", "planner": planner, "scenes": scenes, "seed": seed, "workers": workers,
-            "seconds": round(time.perf_counter() - t0, 2),
-            "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts)} for o in assets},
-            "clutter": _plain(clutter), "physics": params.to_dict(), "sensor": _plain(sensor), "detector": config.to_dict(),
-        },
-        "summary": summarise_clutter(records),
-        "scenes": records,
-    }
+    assets, records, meta = run_episodes(
+        objects_dir, lambda assets: list(range(scenes)), episode, crashed, planner=planner, workers=workers, seed=seed,
+        objects=objects, params=params, sensor=sensor, config=config, progress=progress, mode="clutter",
+        run={"scenes": scenes}, tables={"clutter": _plain(clutter)})
+    results = {"schema": "normalgrasp.sim.clutter/1", "meta": meta, "summary": summarise_clutter(records), "scenes": records}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     images = first_view_image(records, assets, seed, planner, config, params, sensor, clutter, out)
