@@ -96,7 +96,7 @@ def test_pcd_reader_agrees_with_open3d_on_the_real_captures(name):
 
 
 def test_lzf_refuses_references_before_the_start_and_overruns():
-    from normalgrasp._kernels import lzf_decompress
+    from normalgrasp.kernels.lzf import lzf_decompress
 
     out = np.zeros(8, np.uint8)
     assert lzf_decompress(np.array([2, 7, 8, 9, 0x20, 0x00], np.uint8), out) == 6  # 3 literals, copy 3 from 1 back

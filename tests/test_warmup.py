@@ -15,7 +15,7 @@ NOTICE = "normalgrasp: compiling kernels once"
 
 def import_kernels(**env) -> str:
     """stderr of a fresh process that imports the kernels (and compiles none)."""
-    run = subprocess.run([sys.executable, "-c", "import normalgrasp._kernels"], capture_output=True, text=True,
+    run = subprocess.run([sys.executable, "-c", "import normalgrasp.kernels"], capture_output=True, text=True,
                          timeout=300, env={**os.environ, "PYTHONPATH": str(SRC), **env})
     assert run.returncode == 0, run.stderr
     return run.stderr

@@ -201,7 +201,7 @@ def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarra
                          points_in_cells=None) -> np.ndarray:
     """Points inside the hand boxes per candidate (exact up to ``limit + 1``). ``points_in_cells``:
     ``grid.in_cell_order(points_world)[0]`` when the caller already has it."""
-    from ._kernels import count_in_boxes
+    from .kernels.boxes import count_in_boxes
 
     counts = np.zeros(len(grasps2world), dtype=np.int64)
     if len(grasps2world):

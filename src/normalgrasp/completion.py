@@ -150,7 +150,7 @@ MAX_EXTRA_SEEN = 0.02  # fraction of turned points allowed to fall in seen-empty
 
 def _near(points_world, queries_world, radius: float) -> np.ndarray:
     """``(m,)`` True where a query has a point of ``points_world`` within ``radius`` (m)."""
-    from ._kernels import sum_in_balls
+    from .kernels.sampling import sum_in_balls
     from .spatial import build_grid
 
     grid = build_grid(points_world, radius)
@@ -187,7 +187,7 @@ class FreeSpace:
 
     def _bins(self, p):
         """Each point's bin ``(i, j)`` and range from the camera, m."""
-        from ._kernels import view_bins
+        from .kernels.view import view_bins
 
         p = np.ascontiguousarray(p, dtype=float)
         i, j, ranges = np.empty(len(p), np.int64), np.empty(len(p), np.int64), np.empty(len(p))

@@ -145,7 +145,7 @@ def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, wid
                   rotations: int, virtual=None):
     """Run the closing kernel; returns ``(status, s_min, s_max, score, n_left, n_right, n_virtual)``,
     each of shape ``(samples, rotations, widths)``. ``virtual`` (n,) bool marks completed points."""
-    from ._kernels import close_fingers as kernel
+    from .kernels.closing import close_fingers as kernel
 
     shape = (len(samples_world), rotations, len(widths))
     status = np.zeros(shape, dtype=np.int8)

@@ -49,7 +49,7 @@ def estimate_normals(points_world: np.ndarray, camera_position_world: np.ndarray
     ``neighbours, distances (n, k)``: nearest-neighbour lists already found (the outlier
     removal's, ascending, -1 where missing); rows with fewer than ``max_nn`` are searched again.
     """
-    from ._kernels import plane_normals
+    from .kernels.normals import plane_normals
     from .spatial import nearest_neighbours
 
     points_world = np.ascontiguousarray(points_world, dtype=float)

@@ -5,7 +5,7 @@ Written from the documentation (docs/method.md "The gripper frame and the boxes"
 1-5 and 14; :mod:`normalgrasp.collision`'s module docstring and ``CollisionParams``), from the
 gripper's raw dimensions, for clarity, not speed: every candidate transforms the whole cloud
 into its gripper frame. It imports none of the geometry it checks (``collision``, ``contacts``,
-``_kernels``, ``GripperGeometry.boxes``), so the tests that compare the two (``tests/
+``kernels``, ``gripper.Hand``), so the tests that compare the two (``tests/
 test_reference.py``, ``tests/test_detect.py``, ``benchmarks/``) test the production code against a
 second reading of the same rules, not against itself.
 

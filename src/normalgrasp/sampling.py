@@ -105,7 +105,7 @@ class SamplingParams:
 def poisson_disk(points_world: np.ndarray, spacing: float, rng: np.random.Generator) -> np.ndarray:
     """Sorted rows of greedy Poisson-disk samples of ``points_world (n, 3)`` ``spacing`` (m)
     apart, the points visited in a random order drawn from ``rng``."""
-    from ._kernels import poisson_disk_indices
+    from .kernels.sampling import poisson_disk_indices
 
     grid = build_grid(points_world, spacing)
     origin, cell, dims, start, _ = grid.arrays()
@@ -129,7 +129,7 @@ def sample_points(points_world: np.ndarray, count: int, method: str, rng: np.ran
     if method == "auto":
         method = "fps" if n * count <= EXACT_FPS_BUDGET else "voxel"
     if method == "fps":
-        from ._kernels import farthest_point_indices
+        from .kernels.sampling import farthest_point_indices
 
         return np.sort(farthest_point_indices(np.ascontiguousarray(points_world), count, int(rng.integers(n))))
     return _voxel_sample(points_world, count, rng)
@@ -166,7 +166,7 @@ def desired_normals(grid, points_world: np.ndarray, normals_world: np.ndarray, s
     """Mean unit normal of the points within ``radius`` of each sample: the surface a pad placed
     there would touch (thesis 3.3.3: "the average of the surface normals of the point cloud points
     inside the fingers"). ``grid`` is a :class:`normalgrasp.spatial.Grid` of ``points_world``."""
-    from ._kernels import sum_in_balls
+    from .kernels.sampling import sum_in_balls
 
     total = np.zeros((len(samples_world), 3))
     sum_in_balls(*grid.in_cell_order(points_world, normals_world), *grid.arrays(),

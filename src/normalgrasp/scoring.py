@@ -10,7 +10,7 @@ it touches: a pad resting on three stray points cannot hide behind a well-matche
 pad's -x (thesis: the normal is the difference of the two finger boxes' centres).
 
 The compiled detector uses the closed form ``exp(-(1 + n_p . n_g))`` for unit vectors
-(:func:`normalgrasp._kernels.point_score`); the functions here evaluate the formula as the
+(:func:`normalgrasp.kernels.closing.point_score`); the functions here evaluate the formula as the
 thesis writes it and serve the reference implementation and the tests.
 """
 

@@ -44,7 +44,7 @@ def cell_keys(points_world: np.ndarray, lo: np.ndarray, hi: np.ndarray, cell: fl
 
 def build_grid(points_world: np.ndarray, cell: float) -> Grid:
     """Index ``points_world (n, 3)`` on a grid of ``cell`` metres (grown if it would be too large)."""
-    from ._kernels import bounds
+    from .kernels.grid import bounds
 
     if len(points_world) == 0:
         return Grid(np.zeros(3), cell, np.ones(3, np.int64), np.zeros(2, np.int64), np.zeros(0, np.int64))
@@ -63,7 +63,7 @@ def build_grid(points_world: np.ndarray, cell: float) -> Grid:
 def voxel_keys(points_world: np.ndarray, size: float) -> np.ndarray:
     """One int64 key per point: its voxel of edge ``size`` (m) on a grid from the points' minimum.
     Keys sort like the voxels' (i, j, k) rows."""
-    from ._kernels import bounds
+    from .kernels.grid import bounds
 
     return cell_keys(points_world, *bounds(points_world), size)[2]
 
@@ -113,8 +113,8 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
     again on grids twice as coarse, and the last few on wider blocks.
     ``benchmarks/bench_neighbours.py`` compares it with Open3D's KD-tree.
     """
-    from . import _kernels
-    from ._kernels import bounds
+    from .kernels.grid import bounds
+    from .kernels.neighbours import nearest_beyond, nearest_in_cells
 
     points_world = np.ascontiguousarray(points_world, dtype=float)
     n = len(points_world)
@@ -146,8 +146,7 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
             slot = np.where(pending, slot, -1)
         occupied_ijk, occupied_keys, cell_start, dims, order = grid
         in_cells = np.ascontiguousarray(points_world[order])
-        _kernels.nearest_in_cells(in_cells, order, occupied_ijk, occupied_keys, cell_start, dims, cell, k, slot,
-                                  index, d2)
+        nearest_in_cells(in_cells, order, occupied_ijk, occupied_keys, cell_start, dims, cell, k, slot, index, d2)
         pending = (slot >= 0) & (index[np.maximum(slot, 0), 0] < 0)  # caller rows not settled yet
         if pending.sum() * 100 <= n:  # none or few left: no new grid for them
             break
@@ -155,8 +154,8 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
         todo = np.flatnonzero(pending)
         position = np.empty(n, dtype=np.int64)
         position[order] = np.arange(n)
-        _kernels.nearest_beyond(in_cells, order, position, occupied_ijk, occupied_keys, cell_start, dims, cell, k, todo,
-                                slot, index, d2)
+        nearest_beyond(in_cells, order, position, occupied_ijk, occupied_keys, cell_start, dims, cell, k, todo,
+                       slot, index, d2)
     return index, np.sqrt(d2)
 
 

@@ -195,7 +195,7 @@ def _pcd_decompress(path: Path, body, size: int) -> bytes:
     if size > MAX_LZF_RATIO * packed + 64:
         raise InputError(f"input '{path}': {packed} compressed bytes cannot unpack to {size} (LZF packs at most "
                          f"{MAX_LZF_RATIO} to 1)")
-    from ._kernels import lzf_decompress
+    from .kernels.lzf import lzf_decompress
 
     out = np.empty(size, np.uint8)
     written = lzf_decompress(np.frombuffer(body, np.uint8, count=packed, offset=8), out)

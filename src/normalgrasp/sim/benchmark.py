@@ -173,14 +173,14 @@ def _images_markdown(images) -> str:
 
 
 def detector_fingerprint() -> str:
-    """SHA-1 (12 hex digits) of the detector's source files (the package without ``sim``), so a
-    result can be matched to the code that produced it."""
+    """SHA-1 (12 hex digits) of the detector's source files (the package's modules and its
+    compiled kernels, without ``sim`` and ``viz``), so a result can be matched to the code that produced it."""
     import hashlib
 
     root = Path(pipeline.__file__).parent
     h = hashlib.sha1()
-    for path in sorted(root.glob("*.py")):
-        h.update(path.name.encode())
+    for path in sorted([*root.glob("*.py"), *root.glob("kernels/*.py")]):
+        h.update(path.relative_to(root).as_posix().encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:12]
 

@@ -1,0 +1,346 @@
+"""The closing kernel (:mod:`normalgrasp.contacts`): every candidate's contacts and score in one pass."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .grid import cell_range
+
+
+N_BINS = 4096
+E_MINUS_2 = math.exp(-2.0)  # point_score(c) * point_score(-c)
+
+
+@njit(cache=True, inline="always")
+def point_score(normal_dot_finger):
+    """Thesis eq. 3.2-3.5 for unit normals: phi(n + n_g) / phi(0) = exp(-|n + n_g|^2 / 2)
+    = exp(-(1 + n . n_g))."""
+    return math.exp(-(1.0 + normal_dot_finger))
+
+
+@njit(cache=True, inline="always")
+def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
+    """Is the centre of cell (ci, cj, ck) within sqrt(reach2) of the segment p + s x, s in [-margin, seg - margin]?"""
+    dx = origin[0] + (ci + 0.5) * cell - p[0]
+    dy = origin[1] + (cj + 0.5) * cell - p[1]
+    dz = origin[2] + (ck + 0.5) * cell - p[2]
+    s = dx * x[0] + dy * x[1] + dz * x[2]
+    s = min(max(s, -margin), seg - margin)
+    ex, ey, ez = dx - s * x[0], dy - s * x[1], dz - s * x[2]
+    return ex * ex + ey * ey + ez * ez <= reach2
+
+
+@njit(cache=True, error_model="numpy")
+def _tube_cell_bound(p, x, s_lo, s_hi, r, origin, cell, dims):
+    """An upper bound on the cells :func:`_tube_cells` can return (those of the tube's box)."""
+    reach = r + 0.8661 * cell
+    count = 1
+    for d in range(3):
+        a = p[d] - s_lo * x[d]
+        b = p[d] + s_hi * x[d]
+        lo, hi = cell_range(min(a, b) - reach, max(a, b) + reach, origin, cell, dims, d)
+        count *= max(hi - lo + 1, 0)
+    return count
+
+
+@njit(cache=True, error_model="numpy")
+def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
+    """Fill ``keys`` with the non-empty cells that may hold points within ``r`` of the segment
+    ``p + s x``, ``s`` in ``[-s_lo, s_hi]``; returns how many. The cells are walked slab by slab
+    along the segment's dominant axis, each slab only over the segment's cross-section there."""
+    reach = r + 0.8661 * cell  # a cell's centre within this of the segment may hold such a point
+    reach2 = reach * reach
+    d0 = 0
+    for d in range(1, 3):
+        if abs(x[d]) > abs(x[d0]):
+            d0 = d
+    d1 = (d0 + 1) % 3
+    d2 = (d0 + 2) % 3
+    a = np.empty(3)
+    delta = np.empty(3)
+    for d in range(3):
+        a[d] = p[d] - s_lo * x[d]
+        delta[d] = (s_hi + s_lo) * x[d]
+    lo0, hi0 = cell_range(min(a[d0], a[d0] + delta[d0]) - reach, max(a[d0], a[d0] + delta[d0]) + reach, origin, cell, dims, d0)
+    n = 0
+    seg = s_hi + s_lo
+    for c0 in range(lo0, hi0 + 1):
+        slab_lo = origin[d0] + c0 * cell - reach
+        slab_hi = origin[d0] + (c0 + 1) * cell + reach
+        t0 = (slab_lo - a[d0]) / delta[d0]
+        t1 = (slab_hi - a[d0]) / delta[d0]
+        if t0 > t1:
+            t0, t1 = t1, t0
+        t0 = max(t0, 0.0)
+        t1 = min(t1, 1.0)
+        if t0 > t1:
+            continue
+        lo1, hi1 = cell_range(min(a[d1] + t0 * delta[d1], a[d1] + t1 * delta[d1]) - reach,
+                               max(a[d1] + t0 * delta[d1], a[d1] + t1 * delta[d1]) + reach, origin, cell, dims, d1)
+        lo2, hi2 = cell_range(min(a[d2] + t0 * delta[d2], a[d2] + t1 * delta[d2]) - reach,
+                               max(a[d2] + t0 * delta[d2], a[d2] + t1 * delta[d2]) + reach, origin, cell, dims, d2)
+        ijk = np.empty(3, dtype=np.int64)
+        ijk[d0] = c0
+        for c1 in range(lo1, hi1 + 1):
+            ijk[d1] = c1
+            for c2 in range(lo2, hi2 + 1):
+                ijk[d2] = c2
+                key = (ijk[0] * dims[1] + ijk[1]) * dims[2] + ijk[2]
+                if start[key + 1] == start[key]:
+                    continue
+                if _near_segment(ijk[0], ijk[1], ijk[2], origin, cell, p, x, s_lo, seg, reach2):
+                    keys[n] = key
+                    n += 1
+    return n
+
+
+@njit(cache=True, error_model="numpy")
+def _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r, keys,
+                   ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count):
+    """The points within ``r`` of the closing segment of sample ``p``, sorted by ``s`` (along x):
+    written to ``gs, ga, gb, gnx, gv``; returns how many, or -(needed) when the buffers are too small.
+
+    A counting sort on ``N_BINS`` bins along the segment, then an insertion sort that only moves
+    points within a bin (a few, 25 um wide): several times faster than ``np.argsort`` here."""
+    n_keys = _tube_cells(p, x, margin, w_max, r, origin, cell, dims, start, keys)
+    total = 0
+    for kc in range(n_keys):
+        total += start[keys[kc] + 1] - start[keys[kc]]
+    if total > ss.shape[0]:
+        return -total
+    r2 = r * r
+    inv = N_BINS / (w_max + margin)
+    count[:] = 0
+    p0, p1, p2 = p[0], p[1], p[2]
+    x0, x1, x2 = x[0], x[1], x[2]
+    u0, u1, u2 = u[0], u[1], u[2]
+    v0, v1, v2 = v[0], v[1], v[2]
+    n = 0
+    for kc in range(n_keys):  # branch-free compaction: every point is written, the kept advance n
+        for t in range(start[keys[kc]], start[keys[kc] + 1]):
+            q = order[t]
+            dx = points[q, 0] - p0
+            dy = points[q, 1] - p1
+            dz = points[q, 2] - p2
+            s = dx * x0 + dy * x1 + dz * x2
+            a = dx * u0 + dy * u1 + dz * u2
+            b = dx * v0 + dy * v1 + dz * v2
+            ss[n] = s
+            aa[n] = a
+            bb[n] = b
+            bins[n] = q
+            n += (s >= -margin) & (s <= w_max) & (a * a + b * b <= r2)
+    for t in range(n):
+        q = bins[t]
+        nx[t] = normals[q, 0] * x0 + normals[q, 1] * x1 + normals[q, 2] * x2
+        vv[t] = virtual[q]
+        k = min(int((ss[t] + margin) * inv), N_BINS - 1)
+        bins[t] = k
+        count[k + 1] += 1
+    for k in range(N_BINS):  # counting sort by bin, then insertion sort within the (few-point) bins
+        count[k + 1] += count[k]
+    for t in range(n):
+        d = count[bins[t]]
+        count[bins[t]] += 1
+        gs[d], ga[d], gb[d], gnx[d], gv[d] = ss[t], aa[t], bb[t], nx[t], vv[t]
+    for t in range(1, n):
+        if gs[t - 1] <= gs[t]:  # in order already: the common case
+            continue
+        s, a, b, c, w = gs[t], ga[t], gb[t], gnx[t], gv[t]
+        d = t - 1
+        while d >= 0 and gs[d] > s:
+            gs[d + 1], ga[d + 1], gb[d + 1], gnx[d + 1], gv[d + 1] = gs[d], ga[d], gb[d], gnx[d], gv[d]
+            d -= 1
+        gs[d + 1], ga[d + 1], gb[d + 1], gnx[d + 1], gv[d + 1] = s, a, b, c, w
+    return n
+
+
+@njit(cache=True, inline="always")
+def _marked_sums(mark, w, gv, a, e):
+    """Sum of ``w``, count and sum of ``gv`` over rows ``a:e`` with ``mark`` (0/1 floats),
+    branch-free with four accumulators (no mispredicted branches, no serial add chain)."""
+    s0 = s1 = s2 = s3 = 0.0
+    c0 = c1 = c2 = c3 = 0.0
+    v0 = v1 = v2 = v3 = 0.0
+    t = a
+    while t + 4 <= e:
+        m0, m1, m2, m3 = mark[t], mark[t + 1], mark[t + 2], mark[t + 3]
+        s0 += w[t] * m0
+        s1 += w[t + 1] * m1
+        s2 += w[t + 2] * m2
+        s3 += w[t + 3] * m3
+        c0 += m0
+        c1 += m1
+        c2 += m2
+        c3 += m3
+        v0 += gv[t] * m0
+        v1 += gv[t + 1] * m1
+        v2 += gv[t + 2] * m2
+        v3 += gv[t + 3] * m3
+        t += 4
+    while t < e:
+        s0 += w[t] * mark[t]
+        c0 += mark[t]
+        v0 += gv[t] * mark[t]
+        t += 1
+    return (s0 + s1) + (s2 + s3), int((c0 + c1) + (c2 + c3)), int((v0 + v1) + (v2 + v3))
+
+
+@njit(cache=True)
+def _buffers(size):
+    """Per-point work arrays of :func:`_close_chunk` for ``size`` points."""
+    f = np.empty
+    return (f(size), f(size), f(size), f(size), f(size, np.int64), f(size), f(size), f(size), f(size),
+            f(size, np.int64), f(size, np.int64), f(size), f(size), f(size))
+
+
+@njit(cache=True, error_model="numpy")
+def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start, order,
+                samples, xaxes, uaxes, vaxes, n_rot, widths,
+                half_y, half_z, margin, depth, min_width, max_width, min_points,
+                status, s_min, s_max, score, n_left, n_right, n_virtual):
+    """:func:`close_fingers` for samples ``lo_i`` to ``hi_i - 1``, on buffers it grows as needed."""
+    k_count = widths.shape[0]
+    w_max = widths[k_count - 1]
+    r = math.sqrt(half_y * half_y + half_z * half_z)
+    keys = np.empty(0, dtype=np.int64)
+    ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, mark, left_score, right_score = _buffers(0)
+    count = np.empty(N_BINS + 1, dtype=np.int64)
+    ends = np.empty(k_count, dtype=np.int64)
+    # a footprint turned half a turn covers the same points, and a square one a quarter turn too
+    n_distinct = n_rot
+    if n_rot % 4 == 0 and half_y == half_z:
+        n_distinct = n_rot // 4
+    elif n_rot % 2 == 0:
+        n_distinct = n_rot // 2
+    for i in range(lo_i, hi_i):
+        p = samples[i]
+        x = xaxes[i]
+        u = uaxes[i]
+        v = vaxes[i]
+        if x[0] * x[0] + x[1] * x[1] + x[2] * x[2] < 0.25:  # no closing axis (normals cancel out)
+            for j in range(n_rot):
+                for k in range(k_count):
+                    status[i, j, k] = 1
+            continue
+        bound = _tube_cell_bound(p, x, margin, w_max, r, origin, cell, dims)
+        if bound > keys.shape[0]:
+            keys = np.empty(2 * bound, dtype=np.int64)
+        n = _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r, keys,
+                           ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count)
+        if n < 0:  # grow the buffers and gather again
+            ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, mark, left_score, right_score = _buffers(-2 * n)
+            n = _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r,
+                               keys, ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count)
+        e = 0
+        for k in range(k_count):  # ends[k]: how many points have s <= widths[k]
+            while e < n and gs[e] <= widths[k]:
+                e += 1
+            ends[k] = e
+        for t in range(n):  # each point's score under either pad: exp(-(1 + c)) and exp(-(1 - c)), one exp
+            left_score[t] = point_score(gnx[t])  # left pad normal is +x
+            right_score[t] = E_MINUS_2 / left_score[t]  # right pad normal is -x
+        for j in range(n_distinct):
+            theta = 2.0 * math.pi * j / n_rot
+            c = math.cos(theta)
+            sn = math.sin(theta)
+            for t in range(n):  # the footprint test of every point at once: branch-free, vectorised
+                yy = ga[t] * c + gb[t] * sn
+                zz = -ga[t] * sn + gb[t] * c
+                mark[t] = 1.0 if (abs(yy) <= half_y) & (abs(zz) <= half_z) else 0.0
+            first = -1  # the left pad stops at the first point in the footprint ...
+            for t in range(n):
+                if mark[t] != 0.0:
+                    first = t
+                    break
+            if first < 0:
+                for k in range(k_count):
+                    status[i, j, k] = 1
+                continue
+            low = gs[first]
+            e = first  # ... and touches the footprint points within depth of it
+            while e < n and gs[e] <= low + depth:
+                e += 1
+            sum_l, nl, virt_l = _marked_sums(mark, left_score, gv, first, e)
+            prev = -1e300
+            for k in range(k_count):
+                last = -1  # the right pad stops at the last footprint point within the nominal width
+                t = ends[k] - 1
+                while t >= first:
+                    if mark[t] != 0.0:
+                        last = t
+                        break
+                    t -= 1
+                if last < 0:
+                    status[i, j, k] = 1
+                    continue
+                high = gs[last]
+                s_min[i, j, k] = low
+                s_max[i, j, k] = high
+                if high == prev:
+                    status[i, j, k] = 2
+                    continue
+                prev = high
+                width = high - low
+                if width < min_width:
+                    status[i, j, k] = 3
+                    continue
+                if width > max_width:
+                    status[i, j, k] = 4
+                    continue
+                high_floor = high - depth
+                b = last
+                while b > 0 and gs[b - 1] >= high_floor:
+                    b -= 1
+                sum_r, nr, virt = _marked_sums(mark, right_score, gv, b, last + 1)
+                virt += virt_l
+                n_left[i, j, k] = nl
+                n_right[i, j, k] = nr
+                n_virtual[i, j, k] = virt
+                if nl < min_points or nr < min_points:
+                    status[i, j, k] = 5
+                    continue
+                status[i, j, k] = 0
+                score[i, j, k] = 0.5 * (sum_l / nl + sum_r / nr)
+        for j in range(n_distinct, n_rot):  # the footprint of rotation j is that of j mod n_distinct
+            jd = j % n_distinct
+            for k in range(k_count):
+                status[i, j, k] = status[i, jd, k]
+                s_min[i, j, k] = s_min[i, jd, k]
+                s_max[i, j, k] = s_max[i, jd, k]
+                score[i, j, k] = score[i, jd, k]
+                n_left[i, j, k] = n_left[i, jd, k]
+                n_right[i, j, k] = n_right[i, jd, k]
+                n_virtual[i, j, k] = n_virtual[i, jd, k]
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
+                  samples, xaxes, uaxes, vaxes, n_rot, widths,
+                  half_y, half_z, margin, depth, min_width, max_width, min_points,
+                  status, s_min, s_max, score, n_left, n_right, n_virtual):
+    """Close the fingers of every candidate (sample i, rotation j, nominal width k).
+
+    For sample i the closing axis is ``xaxes[i]`` and the left pad touches ``samples[i]``.
+    Rotation j turns the pad footprint about x by ``2 pi j / n_rot`` from ``(uaxes, vaxes)``.
+    The points in the footprint with ``-margin <= s <= widths[k]`` (s along x from the sample)
+    are what the fingers close on: the left contact is the smallest s, the right the largest.
+    status: 0 grasp, 1 nothing between the fingers, 2 same contacts as a narrower width,
+    3 narrower than min_width, 4 wider than max_width, 5 too few contact points.
+    ``virtual`` (n,) uint8 marks points added by completion; ``n_virtual`` counts them among the
+    contact points of both pads.
+
+    Rotations whose footprints cover the same points are closed once: turning the pad half a
+    turn about x only swaps the signs of its two in-plane coordinates, and turning a square pad
+    a quarter turn swaps them, so with 12 rotations a square pad has 3 distinct footprints and
+    a rectangular one 6. (The poses still differ: the hand approaches from another side.)
+    """
+    m = samples.shape[0]
+    n_chunks = min(m, 256)  # each chunk of samples reuses its buffers
+    for chunk in prange(n_chunks):
+        _close_chunk(chunk * m // n_chunks, (chunk + 1) * m // n_chunks, points, normals, virtual, origin, cell, dims,
+                     start, order, samples, xaxes, uaxes, vaxes, n_rot, widths, half_y, half_z, margin, depth,
+                     min_width, max_width, min_points, status, s_min, s_max, score, n_left, n_right, n_virtual)
