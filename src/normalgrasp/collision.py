@@ -201,14 +201,15 @@ def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarra
                          points_in_cells=None) -> np.ndarray:
     """Points inside the hand boxes per candidate (exact up to ``limit + 1``). ``points_in_cells``:
     ``grid.in_cell_order(points_world)[0]`` when the caller already has it."""
-    from .kernels.boxes import count_in_boxes
+    from .kernels.boxes import OrientedBoxes, count_in_boxes
 
     counts = np.zeros(len(grasps2world), dtype=np.int64)
     if len(grasps2world):
         if points_in_cells is None:
             points_in_cells = grid.in_cell_order(points_world)[0]
-        count_in_boxes(points_in_cells, *grid.arrays(), np.ascontiguousarray(grasps2world[:, :3, :3]),
-                       np.ascontiguousarray(boxes_world(grasps2world, centres)), np.ascontiguousarray(halves), int(limit), counts)
+        boxes = OrientedBoxes(np.ascontiguousarray(grasps2world[:, :3, :3]),
+                              np.ascontiguousarray(boxes_world(grasps2world, centres)), np.ascontiguousarray(halves))
+        count_in_boxes(points_in_cells, grid.arrays(), boxes, int(limit), counts)
     return counts
 
 

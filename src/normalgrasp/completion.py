@@ -155,7 +155,7 @@ def _near(points_world, queries_world, radius: float) -> np.ndarray:
 
     grid = build_grid(points_world, radius)
     counts = np.zeros((len(queries_world), 3))
-    sum_in_balls(*grid.in_cell_order(points_world, np.ones_like(points_world)), *grid.arrays(),
+    sum_in_balls(*grid.in_cell_order(points_world, np.ones_like(points_world)), grid.arrays(),
                  np.ascontiguousarray(queries_world, dtype=float), float(radius), counts)
     return counts[:, 0] > 0
 

@@ -143,24 +143,21 @@ def max_contact_width(gripper, params: ContactParams) -> float:
 
 def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, widths, gripper, params: ContactParams,
                   rotations: int, virtual=None):
-    """Run the closing kernel; returns ``(status, s_min, s_max, score, n_left, n_right, n_virtual)``,
-    each of shape ``(samples, rotations, widths)``. ``virtual`` (n,) bool marks completed points."""
-    from .kernels.closing import close_fingers as kernel
+    """Run the closing kernel; returns its :class:`~normalgrasp.kernels.closing.Closings`, the
+    arrays ``(status, s_min, s_max, score, n_left, n_right, n_guessed)``, each of shape
+    ``(samples, rotations, widths)``. ``virtual`` (n,) bool marks completed points."""
+    from .kernels.closing import CandidateFrames, CloudInCells, Closings, ClosingRule, close_fingers as kernel
 
     shape = (len(samples_world), rotations, len(widths))
-    status = np.zeros(shape, dtype=np.int8)
-    s_min, s_max, score = np.zeros(shape), np.zeros(shape), np.zeros(shape)
-    n_left, n_right = np.zeros(shape, dtype=np.int32), np.zeros(shape, dtype=np.int32)
-    n_virtual = np.zeros(shape, dtype=np.int32)
+    out = Closings(np.zeros(shape, dtype=np.int8), np.zeros(shape), np.zeros(shape), np.zeros(shape),
+                   np.zeros(shape, dtype=np.int32), np.zeros(shape, dtype=np.int32), np.zeros(shape, dtype=np.int32))
     virtual = np.zeros(len(points_world), np.uint8) if virtual is None else np.asarray(virtual, np.uint8)
-    kernel(
-        *grid.in_cell_order(points_world, normals_world, virtual), *grid.arrays(),
-        np.ascontiguousarray(samples_world), x, u, v, rotations, np.asarray(widths, dtype=float),
-        0.5 * gripper.pad_width, 0.5 * gripper.pad_height, params.contact_depth, params.contact_depth,
-        params.min_contact_width, max_contact_width(gripper, params), params.min_contact_points,
-        status, s_min, s_max, score, n_left, n_right, n_virtual,
-    )
-    return status, s_min, s_max, score, n_left, n_right, n_virtual
+    cloud = CloudInCells(*grid.in_cell_order(points_world, normals_world, virtual))
+    frames = CandidateFrames(np.ascontiguousarray(samples_world), x, u, v, rotations, np.asarray(widths, dtype=float))
+    rule = ClosingRule(0.5 * gripper.pad_width, 0.5 * gripper.pad_height, params.contact_depth, params.contact_depth,
+                       params.min_contact_width, max_contact_width(gripper, params), params.min_contact_points)
+    kernel(cloud, grid.arrays(), frames, rule, out)
+    return out
 
 
 def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, gripper, params: ContactParams,

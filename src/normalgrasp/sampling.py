@@ -108,10 +108,9 @@ def poisson_disk(points_world: np.ndarray, spacing: float, rng: np.random.Genera
     from .kernels.sampling import poisson_disk_indices
 
     grid = build_grid(points_world, spacing)
-    origin, cell, dims, start, _ = grid.arrays()
     # the kernel reads points_world as given, through the grid's order (not in cell order)
-    return poisson_disk_indices(points_world, origin, cell, dims, start, grid.order,
-                                rng.permutation(len(points_world)), spacing)
+    return poisson_disk_indices(points_world, grid.arrays()._replace(order=grid.order), rng.permutation(len(points_world)),
+                                spacing)
 
 
 def sample_points(points_world: np.ndarray, count: int, method: str, rng: np.random.Generator) -> np.ndarray:
@@ -169,7 +168,7 @@ def desired_normals(grid, points_world: np.ndarray, normals_world: np.ndarray, s
     from .kernels.sampling import sum_in_balls
 
     total = np.zeros((len(samples_world), 3))
-    sum_in_balls(*grid.in_cell_order(points_world, normals_world), *grid.arrays(),
+    sum_in_balls(*grid.in_cell_order(points_world, normals_world), grid.arrays(),
                  np.ascontiguousarray(samples_world, dtype=float), float(radius), total)
     norm = np.linalg.norm(total, axis=1, keepdims=True)
     return total / np.where(norm > 0, norm, 1.0)

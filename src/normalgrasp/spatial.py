@@ -24,9 +24,12 @@ class Grid:
     start: np.ndarray  # (cells + 1,) int64
     order: np.ndarray  # (n,) int64
 
-    def arrays(self) -> tuple:
-        """The grid for kernels that read point arrays in cell order (see :meth:`in_cell_order`)."""
-        return self.origin, self.cell, self.dims, self.start, np.arange(len(self.order), dtype=np.int64)
+    def arrays(self):
+        """The grid as the kernels take it, a :class:`~normalgrasp.kernels.grid.CellGrid`, for
+        kernels that read point arrays in cell order (see :meth:`in_cell_order`)."""
+        from .kernels.grid import CellGrid
+
+        return CellGrid(self.origin, self.cell, self.dims, self.start, np.arange(len(self.order), dtype=np.int64))
 
     def in_cell_order(self, *arrays):
         """The rows of each array in cell order: kernels then read memory front to back."""
@@ -114,7 +117,7 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
     ``benchmarks/bench_neighbours.py`` compares it with Open3D's KD-tree.
     """
     from .kernels.grid import bounds
-    from .kernels.neighbours import nearest_beyond, nearest_in_cells
+    from .kernels.neighbours import Neighbours, nearest_beyond, nearest_in_cells
 
     points_world = np.ascontiguousarray(points_world, dtype=float)
     n = len(points_world)
@@ -133,20 +136,19 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
     lo, hi = bounds(points_world)
     extent = float(np.max(hi - lo))
     cell = NEIGHBOUR_TRIAL_CELL
-    grid = _occupied_cells(points_world, lo, hi, cell)
-    counts = np.diff(grid[2])
+    cells, order = _occupied_cells(points_world, lo, hi, cell)
+    counts = np.diff(cells.start)
     better = _neighbour_cell(float(counts @ counts) / n, cell, k, extent)  # the occupancy a typical point sees
     if not 0.75 <= better / cell <= 1.33 and m * 100 > n:  # (a few rows: not worth a second grid)
         cell = better
-        grid = _occupied_cells(points_world, lo, hi, cell)
+        cells, order = _occupied_cells(points_world, lo, hi, cell)
     for level in range(NEIGHBOUR_LEVELS):
         if level:  # the rows left (sparse parts of the cloud) on a grid twice as coarse
             cell *= 2.0
-            grid = _occupied_cells(points_world, lo, hi, cell)
+            cells, order = _occupied_cells(points_world, lo, hi, cell)
             slot = np.where(pending, slot, -1)
-        occupied_ijk, occupied_keys, cell_start, dims, order = grid
         in_cells = np.ascontiguousarray(points_world[order])
-        nearest_in_cells(in_cells, order, occupied_ijk, occupied_keys, cell_start, dims, cell, k, slot, index, d2)
+        nearest_in_cells(in_cells, order, cells, k, slot, Neighbours(index, d2))
         pending = (slot >= 0) & (index[np.maximum(slot, 0), 0] < 0)  # caller rows not settled yet
         if pending.sum() * 100 <= n:  # none or few left: no new grid for them
             break
@@ -154,8 +156,7 @@ def nearest_neighbours(points_world: np.ndarray, k: int, rows: "np.ndarray | Non
         todo = np.flatnonzero(pending)
         position = np.empty(n, dtype=np.int64)
         position[order] = np.arange(n)
-        nearest_beyond(in_cells, order, position, occupied_ijk, occupied_keys, cell_start, dims, cell, k, todo,
-                       slot, index, d2)
+        nearest_beyond(in_cells, order, position, cells, k, todo, slot, Neighbours(index, d2))
     return index, np.sqrt(d2)
 
 
@@ -169,10 +170,14 @@ def _neighbour_cell(per_cell: float, cell: float, k: int, extent: float) -> floa
 
 def _occupied_cells(points_world: np.ndarray, lo: np.ndarray, hi: np.ndarray, cell: float):
     """The occupied cells of a grid of ``cell`` metres over the bounds ``lo, hi``, in key order:
-    ``(ijk (c, 3), keys (c,), start (c + 1,), dims (3,), order (n,))``, ``order`` the rows sorted by cell."""
+    ``(cells, order (n,))``, ``cells`` an :class:`~normalgrasp.kernels.neighbours.OccupiedCells`
+    and ``order`` the rows sorted by cell."""
+    from .kernels.neighbours import OccupiedCells
+
     ijk, dims, keys = cell_keys(points_world, lo, hi, cell)
     order = np.argsort(keys, kind="stable").astype(np.int64)
     sorted_keys = keys[order]
     first = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
     start = np.append(first, len(keys)).astype(np.int64)
-    return np.ascontiguousarray(ijk[order[first]]), sorted_keys[first], start, dims.astype(np.int64), order
+    return OccupiedCells(np.ascontiguousarray(ijk[order[first]]), sorted_keys[first], start, dims.astype(np.int64),
+                         float(cell)), order

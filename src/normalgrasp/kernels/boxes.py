@@ -2,23 +2,30 @@
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit, prange
 
 from .grid import cell_range
 
+OrientedBoxes = namedtuple("OrientedBoxes", ["rotations", "centres", "halves"])
+OrientedBoxes.__doc__ = """Boxes per candidate, world frame: ``rotations`` (n, 3, 3) their axes (the gripper2world
+rotation), ``centres`` and ``halves`` (n, b, 3) their centres and half extents, m."""
+
 
 @njit(cache=True, error_model="numpy")
-def _count_in_box(points, origin, cell, dims, start, order, R, c, h, budget):
+def _count_in_box(points, grid, R, c, h, budget):
     """Points inside the box of centre ``c``, axes ``R``'s columns and half extents ``h``;
     counting stops once past ``budget``. Each column of cells (fixed x and y cell) is walked
     only over the z cells where it can meet the box: the z interval that keeps every box
     coordinate within its half extent, widened by the column's half width."""
+    origin, cell, dims, start, order = grid
     lo0, hi0 = 0, -1
     lo1, hi1 = 0, -1
     for d in range(2):
         e = abs(R[d, 0]) * h[0] + abs(R[d, 1]) * h[1] + abs(R[d, 2]) * h[2]
-        lo, hi = cell_range(c[d] - e, c[d] + e, origin, cell, dims, d)
+        lo, hi = cell_range(c[d] - e, c[d] + e, grid, d)
         if d == 0:
             lo0, hi0 = lo, hi
         else:
@@ -44,7 +51,7 @@ def _count_in_box(points, origin, cell, dims, start, order, R, c, h, budget):
                 z_hi = min(z_hi, max(t0, t1))
             if z_lo > z_hi:
                 continue
-            lo2, hi2 = cell_range(c[2] + z_lo, c[2] + z_hi, origin, cell, dims, 2)
+            lo2, hi2 = cell_range(c[2] + z_lo, c[2] + z_hi, grid, 2)
             if lo2 > hi2:
                 continue
             base = (ci * dims[1] + cj) * dims[2]
@@ -66,12 +73,12 @@ def _count_in_box(points, origin, cell, dims, start, order, R, c, h, budget):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def count_in_boxes(points, origin, cell, dims, start, order, rotations, centres, halves, limit, counts):
-    """Count points inside oriented boxes, per candidate; stop counting past ``limit``.
-
-    rotations : (n, 3, 3) box axes (gripper2world rotation); centres, halves : (n, b, 3).
+def count_in_boxes(points, grid, boxes, limit, counts):
+    """Count the points (``grid`` : their :class:`~.grid.CellGrid`) inside each candidate's
+    :class:`OrientedBoxes` ``boxes``, into ``counts (n,)``; stop counting past ``limit``.
     A box with a non-positive half extent is skipped.
     """
+    rotations, centres, halves = boxes
     n = rotations.shape[0]
     for i in prange(n):
         total = 0
@@ -79,5 +86,5 @@ def count_in_boxes(points, origin, cell, dims, start, order, rotations, centres,
             h = halves[i, b]
             if h[0] <= 0.0 or h[1] <= 0.0 or h[2] <= 0.0 or total > limit:
                 continue
-            total += _count_in_box(points, origin, cell, dims, start, order, rotations[i], centres[i, b], h, limit - total)
+            total += _count_in_box(points, grid, rotations[i], centres[i, b], h, limit - total)
         counts[i] = total

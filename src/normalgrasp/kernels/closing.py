@@ -1,14 +1,46 @@
-"""The closing kernel (:mod:`normalgrasp.contacts`): every candidate's contacts and score in one pass."""
+"""The closing kernel (:mod:`normalgrasp.contacts`): every candidate's contacts and score in one pass.
+
+Its arguments are small records (named tuples, which numba compiles as structs):
+:class:`CloudInCells`, the grid's :class:`~.grid.CellGrid`, :class:`CandidateFrames`,
+:class:`ClosingRule`, and the output arrays :class:`Closings`.
+"""
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
 
 from .grid import cell_range
 
+CloudInCells = namedtuple("CloudInCells", ["points", "normals", "guessed"])
+CloudInCells.__doc__ = """The surface in the grid's cell order: ``points``, ``normals`` (n, 3) float (world, m),
+``guessed`` (n,) uint8, 1 for a point guessed by completion."""
+CandidateFrames = namedtuple("CandidateFrames", ["samples", "closing", "u", "v", "rotations", "widths"])
+CandidateFrames.__doc__ = """The candidates: ``samples``, ``closing``, ``u``, ``v`` (s, 3) float, each sample's
+point (where the left pad touches), closing axis and footprint basis; ``rotations`` int, turns of the
+footprint about the closing axis; ``widths`` (w,) float ascending, the nominal openings, m."""
+ClosingRule = namedtuple("ClosingRule", ["half_y", "half_z", "margin", "depth", "min_width", "max_width", "min_points"])
+ClosingRule.__doc__ = """The pads and the contact rules, m: ``half_y``, ``half_z`` half the pad's face (across the
+finger, along the approach); points from ``-margin`` along the closing axis count; a pad touches the points
+within ``depth`` of its first one; the contacts must be ``min_width`` to ``max_width`` apart, with at least
+``min_points`` points under each pad."""
+Closings = namedtuple("Closings", ["status", "s_min", "s_max", "score", "n_left", "n_right", "n_guessed"])
+Closings.__doc__ = """Per candidate (sample, rotation, width), arrays of shape (s, rotations, w): ``status`` int8
+(0 grasp, else why not, :data:`normalgrasp.contacts.STATUS`), the left and right contacts' ``s_min``, ``s_max``
+(m along the closing axis from the sample), ``score`` (thesis eq. 3.2-3.5), the points under each pad
+``n_left``, ``n_right`` and the guessed ones among both, ``n_guessed`` (int32)."""
+TubePoints = namedtuple("TubePoints", ["s", "a", "b", "normal_x", "guessed"])
+TubePoints.__doc__ = """Work arrays, one entry per point near a sample's closing segment: ``s`` along the closing
+axis from the sample, ``a``, ``b`` along the footprint axes u, v (m), ``normal_x`` its normal's component along
+the closing axis, ``guessed`` 1.0 for a guessed point."""
+ClosingWork = namedtuple("ClosingWork", ["tube", "by_s", "rows", "bins", "in_footprint", "left_score", "right_score"])
+ClosingWork.__doc__ = """The work arrays of one chunk of samples: the points near the segment as gathered
+(``tube``, with their ``rows`` in the cloud) and sorted by s (``by_s``, with the ``bins`` of the counting
+sort); per sorted point, ``in_footprint`` (1.0 inside the turned footprint, else 0.0) and its score under
+the left and the right pad."""
 
 N_BINS = 4096
 E_MINUS_2 = math.exp(-2.0)  # point_score(c) * point_score(-c)
@@ -22,8 +54,9 @@ def point_score(normal_dot_finger):
 
 
 @njit(cache=True, inline="always")
-def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
-    """Is the centre of cell (ci, cj, ck) within sqrt(reach2) of the segment p + s x, s in [-margin, seg - margin]?"""
+def _near_segment(ci, cj, ck, grid, p, x, margin, seg, reach2):
+    """Is the centre of cell (ci, cj, ck) of ``grid`` within sqrt(reach2) of the segment p + s x, s in [-margin, seg - margin]?"""
+    origin, cell = grid.origin, grid.cell
     dx = origin[0] + (ci + 0.5) * cell - p[0]
     dy = origin[1] + (cj + 0.5) * cell - p[1]
     dz = origin[2] + (ck + 0.5) * cell - p[2]
@@ -34,23 +67,24 @@ def _near_segment(ci, cj, ck, origin, cell, p, x, margin, seg, reach2):
 
 
 @njit(cache=True, error_model="numpy")
-def _tube_cell_bound(p, x, s_lo, s_hi, r, origin, cell, dims):
+def _tube_cell_bound(p, x, s_lo, s_hi, r, grid):
     """An upper bound on the cells :func:`_tube_cells` can return (those of the tube's box)."""
-    reach = r + 0.8661 * cell
+    reach = r + 0.8661 * grid.cell
     count = 1
     for d in range(3):
         a = p[d] - s_lo * x[d]
         b = p[d] + s_hi * x[d]
-        lo, hi = cell_range(min(a, b) - reach, max(a, b) + reach, origin, cell, dims, d)
+        lo, hi = cell_range(min(a, b) - reach, max(a, b) + reach, grid, d)
         count *= max(hi - lo + 1, 0)
     return count
 
 
 @njit(cache=True, error_model="numpy")
-def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
-    """Fill ``keys`` with the non-empty cells that may hold points within ``r`` of the segment
-    ``p + s x``, ``s`` in ``[-s_lo, s_hi]``; returns how many. The cells are walked slab by slab
-    along the segment's dominant axis, each slab only over the segment's cross-section there."""
+def _tube_cells(p, x, s_lo, s_hi, r, grid, keys):
+    """Fill ``keys`` with the non-empty cells of ``grid`` that may hold points within ``r`` of the
+    segment ``p + s x``, ``s`` in ``[-s_lo, s_hi]``; returns how many. The cells are walked slab by
+    slab along the segment's dominant axis, each slab only over the segment's cross-section there."""
+    origin, cell, dims, start = grid.origin, grid.cell, grid.dims, grid.start
     reach = r + 0.8661 * cell  # a cell's centre within this of the segment may hold such a point
     reach2 = reach * reach
     d0 = 0
@@ -64,7 +98,7 @@ def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
     for d in range(3):
         a[d] = p[d] - s_lo * x[d]
         delta[d] = (s_hi + s_lo) * x[d]
-    lo0, hi0 = cell_range(min(a[d0], a[d0] + delta[d0]) - reach, max(a[d0], a[d0] + delta[d0]) + reach, origin, cell, dims, d0)
+    lo0, hi0 = cell_range(min(a[d0], a[d0] + delta[d0]) - reach, max(a[d0], a[d0] + delta[d0]) + reach, grid, d0)
     n = 0
     seg = s_hi + s_lo
     for c0 in range(lo0, hi0 + 1):
@@ -79,9 +113,9 @@ def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
         if t0 > t1:
             continue
         lo1, hi1 = cell_range(min(a[d1] + t0 * delta[d1], a[d1] + t1 * delta[d1]) - reach,
-                               max(a[d1] + t0 * delta[d1], a[d1] + t1 * delta[d1]) + reach, origin, cell, dims, d1)
+                              max(a[d1] + t0 * delta[d1], a[d1] + t1 * delta[d1]) + reach, grid, d1)
         lo2, hi2 = cell_range(min(a[d2] + t0 * delta[d2], a[d2] + t1 * delta[d2]) - reach,
-                               max(a[d2] + t0 * delta[d2], a[d2] + t1 * delta[d2]) + reach, origin, cell, dims, d2)
+                              max(a[d2] + t0 * delta[d2], a[d2] + t1 * delta[d2]) + reach, grid, d2)
         ijk = np.empty(3, dtype=np.int64)
         ijk[d0] = c0
         for c1 in range(lo1, hi1 + 1):
@@ -91,25 +125,28 @@ def _tube_cells(p, x, s_lo, s_hi, r, origin, cell, dims, start, keys):
                 key = (ijk[0] * dims[1] + ijk[1]) * dims[2] + ijk[2]
                 if start[key + 1] == start[key]:
                     continue
-                if _near_segment(ijk[0], ijk[1], ijk[2], origin, cell, p, x, s_lo, seg, reach2):
+                if _near_segment(ijk[0], ijk[1], ijk[2], grid, p, x, s_lo, seg, reach2):
                     keys[n] = key
                     n += 1
     return n
 
 
 @njit(cache=True, error_model="numpy")
-def _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r, keys,
-                   ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count):
-    """The points within ``r`` of the closing segment of sample ``p``, sorted by ``s`` (along x):
-    written to ``gs, ga, gb, gnx, gv``; returns how many, or -(needed) when the buffers are too small.
+def _gather_sorted(p, x, u, v, cloud, grid, margin, w_max, r, keys, work, count):
+    """The points of ``cloud`` within ``r`` of the closing segment of sample ``p``, sorted by
+    ``s`` (along x): written to ``work.by_s``; returns how many, or -(needed) when the work
+    arrays are too small.
 
     A counting sort on ``N_BINS`` bins along the segment, then an insertion sort that only moves
     points within a bin (a few, 25 um wide): several times faster than ``np.argsort`` here."""
-    n_keys = _tube_cells(p, x, margin, w_max, r, origin, cell, dims, start, keys)
+    points, normals, guessed = cloud.points, cloud.normals, cloud.guessed
+    tube, by_s, rows, bins = work.tube, work.by_s, work.rows, work.bins
+    start, order = grid.start, grid.order
+    n_keys = _tube_cells(p, x, margin, w_max, r, grid, keys)
     total = 0
     for kc in range(n_keys):
         total += start[keys[kc] + 1] - start[keys[kc]]
-    if total > ss.shape[0]:
+    if total > rows.shape[0]:
         return -total
     r2 = r * r
     inv = N_BINS / (w_max + margin)
@@ -128,16 +165,16 @@ def _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, sta
             s = dx * x0 + dy * x1 + dz * x2
             a = dx * u0 + dy * u1 + dz * u2
             b = dx * v0 + dy * v1 + dz * v2
-            ss[n] = s
-            aa[n] = a
-            bb[n] = b
-            bins[n] = q
+            tube.s[n] = s
+            tube.a[n] = a
+            tube.b[n] = b
+            rows[n] = q
             n += (s >= -margin) & (s <= w_max) & (a * a + b * b <= r2)
     for t in range(n):
-        q = bins[t]
-        nx[t] = normals[q, 0] * x0 + normals[q, 1] * x1 + normals[q, 2] * x2
-        vv[t] = virtual[q]
-        k = min(int((ss[t] + margin) * inv), N_BINS - 1)
+        q = rows[t]
+        tube.normal_x[t] = normals[q, 0] * x0 + normals[q, 1] * x1 + normals[q, 2] * x2
+        tube.guessed[t] = guessed[q]
+        k = min(int((tube.s[t] + margin) * inv), N_BINS - 1)
         bins[t] = k
         count[k + 1] += 1
     for k in range(N_BINS):  # counting sort by bin, then insertion sort within the (few-point) bins
@@ -145,69 +182,88 @@ def _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, sta
     for t in range(n):
         d = count[bins[t]]
         count[bins[t]] += 1
-        gs[d], ga[d], gb[d], gnx[d], gv[d] = ss[t], aa[t], bb[t], nx[t], vv[t]
+        _put(by_s, d, _row(tube, t))
     for t in range(1, n):
-        if gs[t - 1] <= gs[t]:  # in order already: the common case
+        if by_s.s[t - 1] <= by_s.s[t]:  # in order already: the common case
             continue
-        s, a, b, c, w = gs[t], ga[t], gb[t], gnx[t], gv[t]
+        row = _row(by_s, t)
         d = t - 1
-        while d >= 0 and gs[d] > s:
-            gs[d + 1], ga[d + 1], gb[d + 1], gnx[d + 1], gv[d + 1] = gs[d], ga[d], gb[d], gnx[d], gv[d]
+        while d >= 0 and by_s.s[d] > row[0]:
+            _put(by_s, d + 1, _row(by_s, d))
             d -= 1
-        gs[d + 1], ga[d + 1], gb[d + 1], gnx[d + 1], gv[d + 1] = s, a, b, c, w
+        _put(by_s, d + 1, row)
     return n
 
 
 @njit(cache=True, inline="always")
-def _marked_sums(mark, w, gv, a, e):
-    """Sum of ``w``, count and sum of ``gv`` over rows ``a:e`` with ``mark`` (0/1 floats),
-    branch-free with four accumulators (no mispredicted branches, no serial add chain)."""
+def _row(tube, i):
+    """Point ``i`` of the :class:`TubePoints` ``tube``: ``(s, a, b, normal_x, guessed)``."""
+    return tube.s[i], tube.a[i], tube.b[i], tube.normal_x[i], tube.guessed[i]
+
+
+@njit(cache=True, inline="always")
+def _put(tube, i, row):
+    """Write ``row`` (as :func:`_row` gives it) as point ``i`` of ``tube``."""
+    tube.s[i], tube.a[i], tube.b[i], tube.normal_x[i], tube.guessed[i] = row
+
+
+@njit(cache=True, inline="always")
+def _marked_sums(inside, weights, guessed, first, end):
+    """Sum of ``weights``, count and sum of ``guessed`` over rows ``first:end`` where ``inside``
+    (0/1 floats) is 1, branch-free with four accumulators (no mispredicted branches, no serial
+    add chain)."""
     s0 = s1 = s2 = s3 = 0.0
     c0 = c1 = c2 = c3 = 0.0
-    v0 = v1 = v2 = v3 = 0.0
-    t = a
-    while t + 4 <= e:
-        m0, m1, m2, m3 = mark[t], mark[t + 1], mark[t + 2], mark[t + 3]
-        s0 += w[t] * m0
-        s1 += w[t + 1] * m1
-        s2 += w[t + 2] * m2
-        s3 += w[t + 3] * m3
+    g0 = g1 = g2 = g3 = 0.0
+    t = first
+    while t + 4 <= end:
+        m0, m1, m2, m3 = inside[t], inside[t + 1], inside[t + 2], inside[t + 3]
+        s0 += weights[t] * m0
+        s1 += weights[t + 1] * m1
+        s2 += weights[t + 2] * m2
+        s3 += weights[t + 3] * m3
         c0 += m0
         c1 += m1
         c2 += m2
         c3 += m3
-        v0 += gv[t] * m0
-        v1 += gv[t + 1] * m1
-        v2 += gv[t + 2] * m2
-        v3 += gv[t + 3] * m3
+        g0 += guessed[t] * m0
+        g1 += guessed[t + 1] * m1
+        g2 += guessed[t + 2] * m2
+        g3 += guessed[t + 3] * m3
         t += 4
-    while t < e:
-        s0 += w[t] * mark[t]
-        c0 += mark[t]
-        v0 += gv[t] * mark[t]
+    while t < end:
+        s0 += weights[t] * inside[t]
+        c0 += inside[t]
+        g0 += guessed[t] * inside[t]
         t += 1
-    return (s0 + s1) + (s2 + s3), int((c0 + c1) + (c2 + c3)), int((v0 + v1) + (v2 + v3))
+    return (s0 + s1) + (s2 + s3), int((c0 + c1) + (c2 + c3)), int((g0 + g1) + (g2 + g3))
 
 
 @njit(cache=True)
-def _buffers(size):
-    """Per-point work arrays of :func:`_close_chunk` for ``size`` points."""
+def _tube_points(size):
     f = np.empty
-    return (f(size), f(size), f(size), f(size), f(size, np.int64), f(size), f(size), f(size), f(size),
-            f(size, np.int64), f(size, np.int64), f(size), f(size), f(size))
+    return TubePoints(f(size), f(size), f(size), f(size), f(size))
+
+
+@njit(cache=True)
+def _work(size):
+    """The :class:`ClosingWork` of :func:`_close_chunk` for ``size`` points."""
+    f = np.empty
+    return ClosingWork(_tube_points(size), _tube_points(size), f(size, np.int64), f(size, np.int64), f(size), f(size),
+                       f(size))
 
 
 @njit(cache=True, error_model="numpy")
-def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start, order,
-                samples, xaxes, uaxes, vaxes, n_rot, widths,
-                half_y, half_z, margin, depth, min_width, max_width, min_points,
-                status, s_min, s_max, score, n_left, n_right, n_virtual):
-    """:func:`close_fingers` for samples ``lo_i`` to ``hi_i - 1``, on buffers it grows as needed."""
+def _close_chunk(lo_i, hi_i, cloud, grid, frames, rule, out):
+    """:func:`close_fingers` for samples ``lo_i`` to ``hi_i - 1``, on work arrays it grows as needed."""
+    samples, xaxes, uaxes, vaxes, n_rot, widths = frames
+    half_y, half_z, margin, depth, min_width, max_width, min_points = rule
+    status, s_min, s_max, score, n_left, n_right, n_guessed = out
     k_count = widths.shape[0]
     w_max = widths[k_count - 1]
     r = math.sqrt(half_y * half_y + half_z * half_z)
     keys = np.empty(0, dtype=np.int64)
-    ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, mark, left_score, right_score = _buffers(0)
+    work = _work(0)
     count = np.empty(N_BINS + 1, dtype=np.int64)
     ends = np.empty(k_count, dtype=np.int64)
     # a footprint turned half a turn covers the same points, and a square one a quarter turn too
@@ -226,58 +282,58 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
                 for k in range(k_count):
                     status[i, j, k] = 1
             continue
-        bound = _tube_cell_bound(p, x, margin, w_max, r, origin, cell, dims)
+        bound = _tube_cell_bound(p, x, margin, w_max, r, grid)
         if bound > keys.shape[0]:
             keys = np.empty(2 * bound, dtype=np.int64)
-        n = _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r, keys,
-                           ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count)
-        if n < 0:  # grow the buffers and gather again
-            ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, mark, left_score, right_score = _buffers(-2 * n)
-            n = _gather_sorted(p, x, u, v, points, normals, virtual, origin, cell, dims, start, order, margin, w_max, r,
-                               keys, ss, aa, bb, nx, vv, gs, ga, gb, gnx, gv, bins, count)
+        n = _gather_sorted(p, x, u, v, cloud, grid, margin, w_max, r, keys, work, count)
+        if n < 0:  # grow the work arrays and gather again
+            work = _work(-2 * n)
+            n = _gather_sorted(p, x, u, v, cloud, grid, margin, w_max, r, keys, work, count)
+        by_s, inside, left_score, right_score = work.by_s, work.in_footprint, work.left_score, work.right_score
+        s_sorted = by_s.s
         e = 0
         for k in range(k_count):  # ends[k]: how many points have s <= widths[k]
-            while e < n and gs[e] <= widths[k]:
+            while e < n and s_sorted[e] <= widths[k]:
                 e += 1
             ends[k] = e
         for t in range(n):  # each point's score under either pad: exp(-(1 + c)) and exp(-(1 - c)), one exp
-            left_score[t] = point_score(gnx[t])  # left pad normal is +x
+            left_score[t] = point_score(by_s.normal_x[t])  # left pad normal is +x
             right_score[t] = E_MINUS_2 / left_score[t]  # right pad normal is -x
         for j in range(n_distinct):
             theta = 2.0 * math.pi * j / n_rot
             c = math.cos(theta)
             sn = math.sin(theta)
             for t in range(n):  # the footprint test of every point at once: branch-free, vectorised
-                yy = ga[t] * c + gb[t] * sn
-                zz = -ga[t] * sn + gb[t] * c
-                mark[t] = 1.0 if (abs(yy) <= half_y) & (abs(zz) <= half_z) else 0.0
+                yy = by_s.a[t] * c + by_s.b[t] * sn
+                zz = -by_s.a[t] * sn + by_s.b[t] * c
+                inside[t] = 1.0 if (abs(yy) <= half_y) & (abs(zz) <= half_z) else 0.0
             first = -1  # the left pad stops at the first point in the footprint ...
             for t in range(n):
-                if mark[t] != 0.0:
+                if inside[t] != 0.0:
                     first = t
                     break
             if first < 0:
                 for k in range(k_count):
                     status[i, j, k] = 1
                 continue
-            low = gs[first]
+            low = s_sorted[first]
             e = first  # ... and touches the footprint points within depth of it
-            while e < n and gs[e] <= low + depth:
+            while e < n and s_sorted[e] <= low + depth:
                 e += 1
-            sum_l, nl, virt_l = _marked_sums(mark, left_score, gv, first, e)
+            sum_l, nl, guessed_l = _marked_sums(inside, left_score, by_s.guessed, first, e)
             prev = -1e300
             for k in range(k_count):
                 last = -1  # the right pad stops at the last footprint point within the nominal width
                 t = ends[k] - 1
                 while t >= first:
-                    if mark[t] != 0.0:
+                    if inside[t] != 0.0:
                         last = t
                         break
                     t -= 1
                 if last < 0:
                     status[i, j, k] = 1
                     continue
-                high = gs[last]
+                high = s_sorted[last]
                 s_min[i, j, k] = low
                 s_max[i, j, k] = high
                 if high == prev:
@@ -293,13 +349,13 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
                     continue
                 high_floor = high - depth
                 b = last
-                while b > 0 and gs[b - 1] >= high_floor:
+                while b > 0 and s_sorted[b - 1] >= high_floor:
                     b -= 1
-                sum_r, nr, virt = _marked_sums(mark, right_score, gv, b, last + 1)
-                virt += virt_l
+                sum_r, nr, guessed_both = _marked_sums(inside, right_score, by_s.guessed, b, last + 1)
+                guessed_both += guessed_l
                 n_left[i, j, k] = nl
                 n_right[i, j, k] = nr
-                n_virtual[i, j, k] = virt
+                n_guessed[i, j, k] = guessed_both
                 if nl < min_points or nr < min_points:
                     status[i, j, k] = 5
                     continue
@@ -314,33 +370,31 @@ def _close_chunk(lo_i, hi_i, points, normals, virtual, origin, cell, dims, start
                 score[i, j, k] = score[i, jd, k]
                 n_left[i, j, k] = n_left[i, jd, k]
                 n_right[i, j, k] = n_right[i, jd, k]
-                n_virtual[i, j, k] = n_virtual[i, jd, k]
+                n_guessed[i, j, k] = n_guessed[i, jd, k]
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def close_fingers(points, normals, virtual, origin, cell, dims, start, order,
-                  samples, xaxes, uaxes, vaxes, n_rot, widths,
-                  half_y, half_z, margin, depth, min_width, max_width, min_points,
-                  status, s_min, s_max, score, n_left, n_right, n_virtual):
-    """Close the fingers of every candidate (sample i, rotation j, nominal width k).
+def close_fingers(cloud, grid, frames, rule, out):
+    """Close the fingers of every candidate (sample i, rotation j, nominal width k), writing ``out``.
 
-    For sample i the closing axis is ``xaxes[i]`` and the left pad touches ``samples[i]``.
-    Rotation j turns the pad footprint about x by ``2 pi j / n_rot`` from ``(uaxes, vaxes)``.
+    cloud : :class:`CloudInCells`; grid : :class:`~.grid.CellGrid` of it (``order`` the identity:
+    the cloud is in cell order); frames : :class:`CandidateFrames`; rule : :class:`ClosingRule`;
+    out : :class:`Closings`.
+
+    For sample i the closing axis is ``frames.closing[i]`` and the left pad touches ``frames.samples[i]``.
+    Rotation j turns the pad footprint about x by ``2 pi j / rotations`` from ``(u, v)``.
     The points in the footprint with ``-margin <= s <= widths[k]`` (s along x from the sample)
     are what the fingers close on: the left contact is the smallest s, the right the largest.
     status: 0 grasp, 1 nothing between the fingers, 2 same contacts as a narrower width,
     3 narrower than min_width, 4 wider than max_width, 5 too few contact points.
-    ``virtual`` (n,) uint8 marks points added by completion; ``n_virtual`` counts them among the
-    contact points of both pads.
+    ``n_guessed`` counts the guessed points among the contact points of both pads.
 
     Rotations whose footprints cover the same points are closed once: turning the pad half a
     turn about x only swaps the signs of its two in-plane coordinates, and turning a square pad
     a quarter turn swaps them, so with 12 rotations a square pad has 3 distinct footprints and
     a rectangular one 6. (The poses still differ: the hand approaches from another side.)
     """
-    m = samples.shape[0]
-    n_chunks = min(m, 256)  # each chunk of samples reuses its buffers
+    m = frames.samples.shape[0]
+    n_chunks = min(m, 256)  # each chunk of samples reuses its work arrays
     for chunk in prange(n_chunks):
-        _close_chunk(chunk * m // n_chunks, (chunk + 1) * m // n_chunks, points, normals, virtual, origin, cell, dims,
-                     start, order, samples, xaxes, uaxes, vaxes, n_rot, widths, half_y, half_z, margin, depth,
-                     min_width, max_width, min_points, status, s_min, s_max, score, n_left, n_right, n_virtual)
+        _close_chunk(chunk * m // n_chunks, (chunk + 1) * m // n_chunks, cloud, grid, frames, rule, out)

@@ -1,4 +1,5 @@
-"""Grid helpers the kernels share: the cells a coordinate interval covers, the bounds of a cloud.
+"""Grid helpers the kernels share: the grid as a record, the cells a coordinate interval covers,
+the bounds of a cloud.
 
 A kernel of another module that inlines :func:`cell_range` keeps its own cached copy: numba's
 cache checks only the file a kernel is defined in, so after a change here touch the callers
@@ -7,8 +8,15 @@ cache checks only the file a kernel is defined in, so after a change here touch 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 from numba import njit
+
+CellGrid = namedtuple("CellGrid", ["origin", "cell", "dims", "start", "order"])
+CellGrid.__doc__ = """A uniform grid as the kernels take it (:meth:`normalgrasp.spatial.Grid.arrays`):
+``origin`` (3,) float, its lowest corner (m); ``cell`` float, the cell's edge (m); ``dims`` (3,) int64
+cells per axis; the points of cell ``c`` (key ``(i dims[1] + j) dims[2] + k``) are the rows
+``order[start[c]:start[c + 1]]`` of the points array the kernel reads."""
 
 
 @njit(cache=True)
@@ -28,8 +36,8 @@ def bounds(points):
 
 
 @njit(cache=True, inline="always")
-def cell_range(lo, hi, origin, cell, dims, d):
-    """Cells ``[a, b]`` of axis ``d`` overlapping ``[lo, hi]``, clipped to the grid (a > b: none)."""
-    a = int(math.floor((lo - origin[d]) / cell))
-    b = int(math.floor((hi - origin[d]) / cell))
-    return max(a, 0), min(b, dims[d] - 1)
+def cell_range(lo, hi, grid, d):
+    """Cells ``[a, b]`` of axis ``d`` overlapping ``[lo, hi]``, clipped to the :class:`CellGrid` (a > b: none)."""
+    a = int(math.floor((lo - grid.origin[d]) / grid.cell))
+    b = int(math.floor((hi - grid.origin[d]) / grid.cell))
+    return max(a, 0), min(b, grid.dims[d] - 1)

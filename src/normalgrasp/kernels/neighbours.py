@@ -2,8 +2,18 @@
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit, prange
+
+OccupiedCells = namedtuple("OccupiedCells", ["ijk", "keys", "start", "dims", "cell"])
+OccupiedCells.__doc__ = """The occupied cells of a grid over cell-sorted points, in key order: ``ijk`` (c, 3) int64,
+sorted ``keys`` (c,) int64 (``(i dims[1] + j) dims[2] + k``), the points of cell ``c`` at places
+``start[c]:start[c + 1]`` (c + 1,), ``dims`` (3,) int64 cells per axis, ``cell`` the edge (m)."""
+Neighbours = namedtuple("Neighbours", ["index", "d2"])
+Neighbours.__doc__ = """The output of the neighbour kernels: per wanted point, ``index`` (m, k) int64 its k nearest
+points' rows in the caller's array and ``d2`` (m, k) float their squared distances, ascending by (d2, row)."""
 
 
 KNN_BUCKETS = 64  # squared-distance buckets of the neighbour selection
@@ -32,20 +42,22 @@ def _find_key(keys, key):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def nearest_in_cells(points, rows, cell_ijk, cell_keys, cell_start, dims, cell, k, slot, out_index, out_d2):
+def nearest_in_cells(points, rows, cells, k, slot, out):
     """The ``k`` nearest points (the point itself included) of each wanted point, among the
     points within ``cell`` of it: a 3 x 3 x 3 block of cells holds all of those.
 
-    points (n, 3) : sorted by cell; rows (n,) : their rows in the caller's array; the occupied
-    cells: ``cell_ijk`` (c, 3), sorted ``cell_keys`` (c,), points ``cell_start[c]:cell_start[c+1]``.
+    points (n, 3) : sorted by cell; rows (n,) : their rows in the caller's array; cells : their
+    :class:`OccupiedCells`; out : :class:`Neighbours`.
     slot (n,) : by caller row, the output row of each wanted point, -1 for the others. Writes
-    ``out_index[slot]`` (caller rows) and ``out_d2[slot]`` ascending by (d2, row); a point
-    with fewer than ``k`` points within ``cell`` gets ``out_index[slot, 0] = -1``.
+    ``out.index[slot]`` (caller rows) and ``out.d2[slot]`` ascending by (d2, row); a point
+    with fewer than ``k`` points within ``cell`` gets ``out.index[slot, 0] = -1``.
 
     Selection without sorting every candidate: the squared distances in [0, cell^2] are
     counted in KNN_BUCKETS buckets; the buckets below the one holding the k-th are taken
     whole, and only that bucket's few points are compared.
     """
+    cell_ijk, cell_keys, cell_start, dims, cell = cells
+    out_index, out_d2 = out
     n_cells = cell_keys.shape[0]
     chunks = min(n_cells, 256)
     r2 = cell * cell
@@ -55,7 +67,7 @@ def nearest_in_cells(points, rows, cell_ijk, cell_keys, cell_start, dims, cell, 
         for c in range(ch * n_cells // chunks, (ch + 1) * n_cells // chunks):
             for p in range(cell_start[c], cell_start[c + 1]):
                 if slot[rows[p]] >= 0:
-                    capacity = max(capacity, _block_size(cell_ijk[c], 1, cell_keys, cell_start, dims))
+                    capacity = max(capacity, _block_size(cell_ijk[c], 1, cells))
                     break
         cx = np.empty(capacity)
         cy = np.empty(capacity)
@@ -175,8 +187,9 @@ def nearest_in_cells(points, rows, cell_ijk, cell_keys, cell_start, dims, cell, 
 
 
 @njit(cache=True)
-def _block_size(ijk, ring, cell_keys, cell_start, dims):
-    """Points in the cells at most ``ring`` cells from cell ``ijk`` (a (2 ring + 1)^3 block)."""
+def _block_size(ijk, ring, cells):
+    """Points in the :class:`OccupiedCells` at most ``ring`` cells from cell ``ijk`` (a (2 ring + 1)^3 block)."""
+    cell_keys, cell_start, dims = cells.keys, cells.start, cells.dims
     total = 0
     for i in range(max(ijk[0] - ring, 0), min(ijk[0] + ring + 1, dims[0])):
         for j in range(max(ijk[1] - ring, 0), min(ijk[1] + ring + 1, dims[1])):
@@ -188,10 +201,12 @@ def _block_size(ijk, ring, cell_keys, cell_start, dims):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def nearest_beyond(points, rows, position, cell_ijk, cell_keys, cell_start, dims, cell, k, todo, slot, out_index, out_d2):
+def nearest_beyond(points, rows, position, cells, k, todo, slot, out):
     """The k nearest points of the rows ``todo`` that :func:`nearest_in_cells` left unsettled
     (same arguments; ``position[row]`` is the row's place in the cell-sorted ``points``): blocks of 5^3, 7^3, ... cells around the
     point until k points lie within the block's guaranteed radius, or the block covers the grid."""
+    cell_ijk, cell_keys, cell_start, dims, cell = cells
+    out_index, out_d2 = out
     widest = max(dims[0], dims[1], dims[2])
     for t in prange(todo.shape[0]):
         row = slot[todo[t]]
@@ -201,7 +216,7 @@ def nearest_beyond(points, rows, position, cell_ijk, cell_keys, cell_start, dims
         ring = 2
         while True:
             whole = ring >= widest
-            m = _block_size(ijk, ring, cell_keys, cell_start, dims)
+            m = _block_size(ijk, ring, cells)
             d2 = np.empty(m)
             crow = np.empty(m, dtype=np.int64)
             m = 0

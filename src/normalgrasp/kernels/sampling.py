@@ -33,20 +33,22 @@ def farthest_point_indices(points, k, first):
 
 
 @njit(cache=True, error_model="numpy")
-def poisson_disk_indices(points, origin, cell, dims, start, order, visit, radius):
+def poisson_disk_indices(points, grid, visit, radius):
     """Greedy Poisson-disk samples: visiting rows of ``points (n, 3)`` in the order ``visit``,
     keep each that lies farther than ``radius`` from every kept one. The kept rows are at least
     ``radius`` apart and, the set being maximal, every point lies within ``radius`` of one. The
-    grid (cell >= radius) only speeds up the search."""
+    :class:`~.grid.CellGrid` of ``points`` (cell >= radius; ``order`` rows of ``points``) only
+    speeds up the search."""
+    dims, start, order = grid.dims, grid.start, grid.order
     n = points.shape[0]
     kept = np.zeros(n, dtype=np.bool_)
     r2 = radius * radius
     for v in range(visit.shape[0]):
         q = visit[v]
         ok = True
-        lo0, hi0 = cell_range(points[q, 0] - radius, points[q, 0] + radius, origin, cell, dims, 0)
-        lo1, hi1 = cell_range(points[q, 1] - radius, points[q, 1] + radius, origin, cell, dims, 1)
-        lo2, hi2 = cell_range(points[q, 2] - radius, points[q, 2] + radius, origin, cell, dims, 2)
+        lo0, hi0 = cell_range(points[q, 0] - radius, points[q, 0] + radius, grid, 0)
+        lo1, hi1 = cell_range(points[q, 1] - radius, points[q, 1] + radius, grid, 1)
+        lo2, hi2 = cell_range(points[q, 2] - radius, points[q, 2] + radius, grid, 2)
         for ci in range(lo0, hi0 + 1):
             for cj in range(lo1, hi1 + 1):
                 base = (ci * dims[1] + cj) * dims[2]
@@ -68,14 +70,16 @@ def poisson_disk_indices(points, origin, cell, dims, start, order, visit, radius
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def sum_in_balls(points, values, origin, cell, dims, start, order, centres, radius, sums):
-    """``sums[i]`` = the sum of ``values`` (n, 3) over the points within ``radius`` of ``centres[i]``."""
+def sum_in_balls(points, values, grid, centres, radius, sums):
+    """``sums[i]`` = the sum of ``values`` (n, 3) over the points within ``radius`` of ``centres[i]``
+    (``grid`` : the :class:`~.grid.CellGrid` of ``points``)."""
+    dims, start, order = grid.dims, grid.start, grid.order
     r2 = radius * radius
     for i in prange(centres.shape[0]):
         c = centres[i]
-        lo0, hi0 = cell_range(c[0] - radius, c[0] + radius, origin, cell, dims, 0)
-        lo1, hi1 = cell_range(c[1] - radius, c[1] + radius, origin, cell, dims, 1)
-        lo2, hi2 = cell_range(c[2] - radius, c[2] + radius, origin, cell, dims, 2)
+        lo0, hi0 = cell_range(c[0] - radius, c[0] + radius, grid, 0)
+        lo1, hi1 = cell_range(c[1] - radius, c[1] + radius, grid, 1)
+        lo2, hi2 = cell_range(c[2] - radius, c[2] + radius, grid, 2)
         sx = sy = sz = 0.0
         if lo2 <= hi2:
             for ci in range(lo0, hi0 + 1):
