@@ -244,7 +244,7 @@ class HandCheck:
         why[~clear_of_table(poses, g, cands.widths[idx], cands.openings[idx], self.plane, p)] = Verdict.BELOW_TABLE
         why[(why == Verdict.FREE) & ~within_cone(poses, p)] = Verdict.OUTSIDE_CONE
         if self.check_view:
-            seen = np.flatnonzero((why == Verdict.FREE) & ~cands.completed[idx])
+            seen = np.flatnonzero((why == Verdict.FREE) & ~cands.guessed[idx])
             hidden = occluded_fraction(poses[seen], cands.widths[idx[seen]], g, self.free_space, p.contact_tolerance)
             why[seen[hidden > p.max_occluded]] = Verdict.FAR_PAD_OCCLUDED
         if self.reachable is not None and (why == Verdict.FREE).any():

@@ -3,13 +3,13 @@
 One camera never sees an object's back, so a pad placed against the back finds no points, and
 grasps across the object cannot be scored. Most household objects on a table (boxes, cans,
 bottles, bowls) look the same turned half a turn about a vertical axis through their middle.
-This stage adds, for each object, its visible points turned 180 degrees about the vertical axis
+This stage guesses, for each object, its visible points turned 180 degrees about the vertical axis
 through the centre of its footprint (normals turned with them), the symmetry completion of
 Bohg et al., "Mind the gap - robotic grasping under incomplete observation", ICRA 2011.
 
-Added points the camera could have seen are dropped, and so are added points within
+Guessed points the camera could have seen are dropped, and so are guessed points within
 ``seen_radius`` of a seen point of the object (that surface is known). Of the rest, a point is kept only where the camera's
-ray through it ends at an observed point no nearer than the added point (minus a margin), or
+ray through it ends at an observed point no nearer than the guessed point (minus a margin), or
 ends nowhere (missing depth). What the camera saw to be empty stays empty.
 """
 
@@ -25,11 +25,11 @@ METHODS = ("none", "symmetry")
 @dataclass(frozen=True)
 class CompletionParams:
     """method : 'symmetry' (add each object turned half a turn about its vertical axis) or 'none'.
-    free_space_margin : an added point this much (m) in front of what the camera saw is dropped.
+    free_space_margin : a guessed point this much (m) in front of what the camera saw is dropped.
     angular_bin : angular size (rad) of the viewing-direction bins used for that test.
-    voxel : the added points are thinned to one per voxel of this size (m): they are a guess,
+    voxel : the guessed points are thinned to one per voxel of this size (m): they are a guess,
     and dense guesses only cost time.
-    seen_radius : an added point this close (m) to a seen point of its object is dropped: that
+    seen_radius : a guessed point this close (m) to a seen point of its object is dropped: that
     part of the surface was seen, and a guessed layer just behind it would take the far pad's
     contact off the real surface.
     edge_pixels : how many pixels a depth camera loses at an object's silhouette (mixed pixels
@@ -68,11 +68,11 @@ def angular_pitch(points_world, nearest_world, camera_world) -> float:
 
 def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSpace | None", params: CompletionParams,
              pitch: float = 0.0):
-    """Virtual points and normals ``(m, 3)`` completing each object of ``points_world``.
+    """Guessed points and normals ``(m, 3)`` completing each object of ``points_world``.
 
     object_ids : (n,) object of each point (-1: none). plane : the table plane (its normal is the
     vertical). free_space : what the camera saw (:class:`FreeSpace`), or None for a cloud that is
-    not a single view. Returns ``(points, normals, object_ids)`` of the added points.
+    not a single view. Returns ``(points, normals, object_ids)`` of the guessed points.
 
     The vertical axis stands at the centre of the object's footprint as seen from above. Across
     the line of sight that is well measured (the silhouette); along it the far side is hidden, so

@@ -37,7 +37,7 @@ def features(scores, robustness, guessed, widths, openings, max_opening) -> np.n
 
     scores : (k,) float in [0, 1], the detector's score.
     robustness : (k,) float in [0, 1], fraction of perturbed poses that still close collision-free.
-    guessed : (k,) bool, a pad's contacts include points added by completion.
+    guessed : (k,) bool, a pad's contacts include points guessed by completion.
     widths : (k,) float, distance between the two contacts, m.
     openings : (k,) float, opening commanded before closing, m (checked, not a feature).
     max_opening : float or (k,) float, the gripper's maximum opening, m.

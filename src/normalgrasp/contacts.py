@@ -35,7 +35,7 @@ class ContactParams:
     min_contact_points : each pad must touch at least this many points.
     pregrasp_clearance : the opening before closing is the contact width plus twice this (m),
     capped by the gripper's maximum opening.
-    completed_clearance : the same where a pad's contacts include points added by completion
+    completed_clearance : the same where a pad's contacts include points guessed by completion
     (:mod:`normalgrasp.completion`), whose place is a guess.
     min_room : the opening must leave at least this much room (m) between each pad and its
     contact: the opening is capped by the gripper, and a pad that grazes the surface on its way
@@ -76,7 +76,7 @@ class Candidates:
     """Grasp candidates that closed on two contacts.
 
     widths : (n,) contact width, m; openings : (n,) pre-grasp opening, m; scores : (n,);
-    completed : (n,) bool, a pad touches points added by completion; shift : (n,) how far (m) the grasp centre
+    guessed : (n,) bool, a pad touches points guessed by completion; shift : (n,) how far (m) the grasp centre
     lies from the sample along the closing axis; sample, rotation, width_index : (n,) int, where
     each came from; depth : (n,) how far (m) the hand is drawn back along its approach from the
     centred pad (:func:`normalgrasp.sampling.depth_variants`). Poses are built on demand
@@ -86,7 +86,7 @@ class Candidates:
     widths: np.ndarray
     openings: np.ndarray
     scores: np.ndarray
-    completed: np.ndarray
+    guessed: np.ndarray
     shift: np.ndarray
     sample: np.ndarray
     rotation: np.ndarray
@@ -142,17 +142,17 @@ def max_contact_width(gripper, params: ContactParams) -> float:
 
 
 def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, widths, gripper, params: ContactParams,
-                  rotations: int, virtual=None):
+                  rotations: int, guessed=None):
     """Run the closing kernel; returns its :class:`~normalgrasp.kernels.closing.Closings`, the
     arrays ``(status, s_min, s_max, score, n_left, n_right, n_guessed)``, each of shape
-    ``(samples, rotations, widths)``. ``virtual`` (n,) bool marks completed points."""
+    ``(samples, rotations, widths)``. ``guessed`` (n,) bool marks the points guessed by completion."""
     from .kernels.closing import CandidateFrames, CloudInCells, Closings, ClosingRule, close_fingers as kernel
 
     shape = (len(samples_world), rotations, len(widths))
     out = Closings(np.zeros(shape, dtype=np.int8), np.zeros(shape), np.zeros(shape), np.zeros(shape),
                    np.zeros(shape, dtype=np.int32), np.zeros(shape, dtype=np.int32), np.zeros(shape, dtype=np.int32))
-    virtual = np.zeros(len(points_world), np.uint8) if virtual is None else np.asarray(virtual, np.uint8)
-    cloud = CloudInCells(*grid.in_cell_order(points_world, normals_world, virtual))
+    guessed = np.zeros(len(points_world), np.uint8) if guessed is None else np.asarray(guessed, np.uint8)
+    cloud = CloudInCells(*grid.in_cell_order(points_world, normals_world, guessed))
     frames = CandidateFrames(np.ascontiguousarray(samples_world), x, u, v, rotations, np.asarray(widths, dtype=float))
     rule = ClosingRule(0.5 * gripper.pad_width, 0.5 * gripper.pad_height, params.contact_depth, params.contact_depth,
                        params.min_contact_width, max_contact_width(gripper, params), params.min_contact_points)
@@ -161,12 +161,12 @@ def close_fingers(points_world, normals_world, grid, samples_world, x, u, v, wid
 
 
 def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v, gripper, params: ContactParams,
-                             rotations: int, n_virtual=None, n_left=None, n_right=None) -> Candidates:
+                             rotations: int, n_guessed=None, n_left=None, n_right=None) -> Candidates:
     """Poses of the candidates with status 0, centred between their contacts.
 
     Where completion's points are among the contacts, the score counts them as what they are, a
     guess. Samples are seen points, so the guessed points are the right pad's; the share of its
-    contacts that were added, halved (each pad weighs half the score), is ``f``, and it weighs
+    contacts that were guessed, halved (each pad weighs half the score), is ``f``, and it weighs
     the similarity of a surface whose normal is unknown but faces the pad (uniform over that
     half sphere: ``1 - 1/e``): ``score = (1 - f) score + f (1 - 1/e)``. A mirrored normal matches its mirror image by
     construction; without this a grasp resting on guessed points reads about 0.99.
@@ -178,12 +178,12 @@ def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v
     widths = hi - lo
     scores = score.ravel()[flat]
     fraction = np.zeros(len(flat))
-    if n_virtual is not None:
-        added = n_virtual.ravel()[flat].astype(float)
+    if n_guessed is not None:
+        guessed_count = n_guessed.ravel()[flat].astype(float)
         if n_right is not None:  # the left pad starts at a seen sample: the guessed points are the right pad's
-            fraction = 0.5 * np.minimum(1.0, added / np.maximum(1, n_right.ravel()[flat]))
+            fraction = 0.5 * np.minimum(1.0, guessed_count / np.maximum(1, n_right.ravel()[flat]))
         else:
-            fraction = (added > 0).astype(float)
+            fraction = (guessed_count > 0).astype(float)
         if params.discount_guessed:
             scores = (1.0 - fraction) * scores + fraction * UNKNOWN_SIMILARITY
     guessed = fraction > 0
@@ -197,7 +197,7 @@ UNKNOWN_SIMILARITY = 1.0 - np.exp(-1.0)  # mean of exp(-(1 + cos t)) over the ha
 
 
 def close_at_depths(points_world, normals_world, grid, samples_world, x, u, v, widths, gripper, params: ContactParams,
-                    rotations: int, sample, rotation, depth, virtual=None) -> Candidates:
+                    rotations: int, sample, rotation, depth, guessed=None) -> Candidates:
     """Close the fingers of the pairs (``sample``, ``rotation``) with the hand drawn back by
     ``depth`` (m) along the approach; the candidates refer to the original samples and rotations."""
     none = Candidates(*(np.zeros(0, t) for t in (float, float, float, bool, float, np.int64, np.int64, np.int64, float)),
@@ -207,13 +207,13 @@ def close_at_depths(points_world, normals_world, grid, samples_world, x, u, v, w
     y, z = rotation_basis(u[sample], v[sample], rotations, rotation)
     starts = np.ascontiguousarray(samples_world[sample] - depth[:, None] * z)
     xs = np.ascontiguousarray(x[sample])
-    status, s_min, s_max, score, n_left, n_right, n_virtual = close_fingers(
+    status, s_min, s_max, score, n_left, n_right, n_guessed = close_fingers(
         points_world, normals_world, grid, starts, xs, np.ascontiguousarray(y), np.ascontiguousarray(z), widths,
-        gripper, params, 1, virtual)
-    pseudo = candidates_from_contacts(status, s_min, s_max, score, starts, xs, y, z, gripper, params, 1, n_virtual,
+        gripper, params, 1, guessed)
+    pseudo = candidates_from_contacts(status, s_min, s_max, score, starts, xs, y, z, gripper, params, 1, n_guessed,
                                       n_left, n_right)
     rows = pseudo.sample
-    return Candidates(pseudo.widths, pseudo.openings, pseudo.scores, pseudo.completed, pseudo.shift, sample[rows],
+    return Candidates(pseudo.widths, pseudo.openings, pseudo.scores, pseudo.guessed, pseudo.shift, sample[rows],
                       rotation[rows], pseudo.width_index, depth[rows],
                       frames=(samples_world, x, u, v, rotations))
 

@@ -9,7 +9,7 @@ the grasp will hold the object against gravity. For each returned grasp this sta
   twisting;
 * ``gravity_levers`` (k,), m: the lever arm of gravity about the grasp axis, the component
   across that axis of the offset from the axis to the object's centre of mass (the centroid of
-  its seen and completed points). A grasp at the end of a long handle turns the object out of
+  its seen and guessed points). A grasp at the end of a long handle turns the object out of
   the pads: gravity's torque about the axis is ``m g lever``, while the pads resist at most
   about ``2 mu F r`` for a patch of radius ``r``.
 

@@ -354,7 +354,7 @@ def _contacts(scene: Scene, surface: Surface, samples: Samples, config: Detector
                                              s.widths, g, params, s.rotations, *deeper, guessed))
     numbers = np.bincount(status.ravel(), minlength=len(STATUS))
     rejected_by = {STATUS[c]: int(n) for c, n in enumerate(numbers) if c != 0 and n}
-    roomy = cands.room() >= np.where(cands.completed, params.min_room_guessed, params.min_room)
+    roomy = cands.room() >= np.where(cands.guessed, params.min_room_guessed, params.min_room)
     if not roomy.all():
         rejected_by["too little room between a pad and its contact"] = int((~roomy).sum())
         cands = cands.take(np.flatnonzero(roomy))
@@ -412,7 +412,7 @@ def _ranking(cands: Candidates, checked: Checked, pool: Pool, config: DetectorCo
         from .confidence import predict
 
         i = pool.index
-        keys = predict(cands.scores[i], pool.robustness, cands.completed[i], cands.widths[i], cands.openings[i],
+        keys = predict(cands.scores[i], pool.robustness, cands.guessed[i], cands.widths[i], cands.openings[i],
                        config.gripper.max_opening)
     steady = np.flatnonzero(pool.robustness >= config.robustness.min_robustness)
     groups = pool.object_ids[steady] if ranking.per_object else None
@@ -479,7 +479,7 @@ def _result(cloud: Cloud, scene: Scene, config: DetectorConfig, report: _Report,
     return GraspResult(ranked.grasps2world, best.widths, best.openings, best.scores, contacts_world,
                        np.maximum(ranked.object_ids, 0), None, report.stages, config, cloud.source, plane,
                        cloud.camera_position_world, rejected, robustness=ranked.robustness,
-                       robust_scores=ranked.robust_scores, guessed_contacts=best.completed,
+                       robust_scores=ranked.robust_scores, guessed_contacts=best.guessed,
                        friction_cone=ranked.friction_cone, contact_areas=areas, gravity_levers=levers,
                        warnings=report.warnings)
 

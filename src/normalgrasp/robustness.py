@@ -79,11 +79,11 @@ def perturbations(params: RobustnessParams, seed: int) -> np.ndarray:
     return out
 
 
-def evaluate(points_world, normals_world, virtual, object_ids, grid, grasps2world, openings, targets, gripper,
+def evaluate(points_world, normals_world, guessed, object_ids, grid, grasps2world, openings, targets, gripper,
              contact_params, collision_params, plane, params: RobustnessParams, seed: int, points_in_cells=None):
     """``(robustness, robust_score, friction_cone)`` of the grasps ``grasps2world (m, 4, 4)`` at ``openings (m,)``.
 
-    virtual : (n,) bool, points added by completion; object_ids : (n,) object of each point;
+    guessed : (n,) bool, points guessed by completion; object_ids : (n,) object of each point;
     targets : (m,) object of each grasp. See the module docstring.
     """
     m = len(grasps2world)
@@ -105,7 +105,7 @@ def evaluate(points_world, normals_world, virtual, object_ids, grid, grasps2worl
         local = (points_world - grasps2world[c, :3, 3]) @ grasps2world[c, :3, :3]
         near = np.flatnonzero(np.all(np.abs(local) <= half[c] + slack[c], axis=1))  # what any perturbed pad can reach
         foreign = (object_ids[near] != targets[c]).astype(float)
-        ok, s, antipodal[rows] = _close_perturbed(points_world[near], normals_world[near], virtual[near].astype(float),
+        ok, s, antipodal[rows] = _close_perturbed(points_world[near], normals_world[near], guessed[near].astype(float),
                                                   foreign, poses[rows], openings[c], gripper, contact_params, cos_cone)
         holds[rows] = ok & free[rows]
         scores[rows] = np.where(holds[rows], s, 0.0) * np.where(antipodal[rows], 1.0, 0.5)
@@ -114,9 +114,9 @@ def evaluate(points_world, normals_world, virtual, object_ids, grid, grasps2worl
     return held.mean(axis=1), scores.reshape(m, k).mean(axis=1), cone
 
 
-def _close_perturbed(points_world, normals_world, virtual, foreign, poses, opening, gripper, contact_params, cos_cone):
+def _close_perturbed(points_world, normals_world, guessed, foreign, poses, opening, gripper, contact_params, cos_cone):
     """Close the fingers at each of ``poses (k, 4, 4)`` from ``opening``: ``(holds, score, antipodal)``, each ``(k,)``.
-    virtual, foreign : (n,) 1.0 for guessed points and for points of other objects."""
+    guessed, foreign : (n,) 1.0 for guessed points and for points of other objects."""
     k = len(poses)
     if len(points_world) == 0:
         return np.zeros(k, bool), np.zeros(k), np.zeros(k, bool)
@@ -141,8 +141,8 @@ def _close_perturbed(points_world, normals_world, virtual, foreign, poses, openi
     fl, fr = left.astype(float), right.astype(float)
     score = 0.5 * ((sim_left * fl).sum(axis=1) / nl + (sim_right * fr).sum(axis=1) / nr)
     if contact_params.discount_guessed:
-        guessed = 0.5 * (fl @ virtual / nl + fr @ virtual / nr)  # each pad weighs half, as in contacts
-        score = (1.0 - guessed) * score + guessed * UNKNOWN_SIMILARITY
+        share = 0.5 * (fl @ guessed / nl + fr @ guessed / nr)  # each pad weighs half, as in contacts
+        score = (1.0 - share) * score + share * UNKNOWN_SIMILARITY
     # antipodal test on the contact centroids and mean normals
     c_left, c_right = fl @ points_world / nl[:, None], fr @ points_world / nr[:, None]
     n_l, n_r = fl @ normals_world, fr @ normals_world

@@ -37,7 +37,7 @@ class Plan:
     reason : why there is no grasp, or None
     seconds : planning time, s
     robustness : (k,) fraction of perturbed poses that still close collision-free (NaN for random)
-    guessed_contacts : (k,) bool, a pad's contacts include points added by completion (False for random)
+    guessed_contacts : (k,) bool, a pad's contacts include points guessed by completion (False for random)
     widths : (k,) distance between the two contacts, m (the maximum opening for random)
     """
 
