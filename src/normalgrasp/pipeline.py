@@ -3,18 +3,13 @@
 Each stage is one function below. It runs its stage module's work, reports its counts and time,
 and returns a small dataclass that the next stage takes:
 
-========================  ======================================  ===============================
-stage                     work                                    returns
-========================  ======================================  ===============================
-load                      :func:`as_cloud`, :func:`check_scale`   :class:`~normalgrasp.io.Cloud`
-preprocess                :func:`~normalgrasp.preprocess.preprocess`  :class:`~normalgrasp.preprocess.Scene`
-normals, segmentation,    :mod:`.normals`, :mod:`.segmentation`,  :class:`Surface`
-completion                :mod:`.completion`
-sampling                  :mod:`.sampling`                        :class:`Samples`
-contacts                  :mod:`.contacts`                        :class:`Closed`
-collision                 :class:`~normalgrasp.collision.HandCheck`, :mod:`.ranking` selection  :class:`Checked`
-robustness, ranking       :mod:`.robustness`, :mod:`.ranking`     :class:`Pool`
-========================  ======================================  ===============================
+* load (:func:`as_cloud`, :func:`check_scale`) -> :class:`~normalgrasp.io.Cloud`
+* preprocess (:mod:`.preprocess`) -> :class:`~normalgrasp.preprocess.Scene`
+* normals, segmentation, completion (:mod:`.normals`, :mod:`.segmentation`, :mod:`.completion`) -> :class:`Surface`
+* sampling (:mod:`.sampling`) -> :class:`Samples`
+* contacts (:mod:`.contacts`) -> :class:`Closed`
+* collision (:class:`~normalgrasp.collision.HandCheck`, walked best first by :mod:`.ranking`) -> :class:`Checked`
+* robustness, ranking (:mod:`.robustness`, :mod:`.ranking`) -> :class:`Pool`
 
 and :func:`_result` builds the :class:`~normalgrasp.result.GraspResult`, with or without grasps.
 """
@@ -70,10 +65,6 @@ class Surface:
     object_ids: np.ndarray
     guessed: np.ndarray
     free_space: "FreeSpace | None" = None
-
-    @property
-    def n_seen(self) -> int:
-        return int(len(self.guessed) - self.guessed.sum())
 
 
 @dataclass(frozen=True)
@@ -239,7 +230,8 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     if not scene.object_mask.any():
         where = "above the table plane" if scene.plane is not None else "in the cloud"
         return _result(cloud, scene, config, report, f"preprocess: no object found {where}")
-    surface = _segmentation(scene, _normals(cloud, scene, config, report), config, report)
+    surface = _normals(cloud, scene, config, report)
+    surface = _segmentation(scene, surface, config, report)
     surface = _completion(cloud, scene, surface, config, report)
     samples = _sampling(cloud, scene, surface, config, report)
     closed = _contacts(scene, surface, samples, config, report)
@@ -252,8 +244,8 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     rejected = checked.rejected(cands, REJECTED_KEPT)
     if not len(ranked):
         return _result(cloud, scene, config, report, _why_none(checked, pool, config), rejected)
-    return _result(cloud, scene, config, report, None, rejected, cands, ranked,
-                   _contacts_of(surface, samples, cands, ranked, config, report))
+    contacts = _contacts_of(surface, samples, cands, ranked, config, report)
+    return _result(cloud, scene, config, report, None, rejected, cands, ranked, contacts)
 
 
 def _load(points, normals, units, camera2world, viewpoint_world, config: DetectorConfig, report: _Report) -> Cloud:
@@ -334,8 +326,8 @@ def _sampling(cloud: Cloud, scene: Scene, surface: Surface, config: DetectorConf
     x, u, v = candidate_frames(mean_normals, up, params.rotations, rng)
     samples = Samples(chosen, samples_world, x, u, v, params.resolved_widths(g.max_opening), params.rotations, up,
                       len(again), grid, grid.in_cell_order(points_world)[0])
-    report.stage("sampling", len(region), samples.count, samples=len(chosen) - len(again), level_axes=len(again),
-                 rotations=params.rotations, widths=[float(w) for w in samples.widths])
+    report.stage("sampling", len(region), samples.count, samples=len(chosen) - samples.level_axes,
+                 level_axes=samples.level_axes, rotations=params.rotations, widths=[float(w) for w in samples.widths])
     return samples
 
 
