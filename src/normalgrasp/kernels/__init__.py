@@ -21,6 +21,14 @@ that the tests compare it with. With an empty cache the first ``detect`` spends 
 compiling; a process that imports the kernels with their cache cold says so in one line on
 stderr (:func:`announce_if_cold`), and ``normalgrasp warmup`` (:mod:`normalgrasp.warmup`)
 compiles them ahead.
+
+Kernels take small records, named tuples numba compiles as structs (``grid.CellGrid``,
+``closing.ClosingRule``, ...). Two limits of numba's cache to keep in mind when changing them: it
+checks only the source file a kernel is defined in, so a kernel that inlines a helper of another
+module (``grid.cell_range``) keeps its cached copy until its own file changes; and its index
+names the record types by module and name, so a record renamed or removed makes an old cache
+fail to load. After either, clear the caches (``find src -name '*.nb[ic]' -delete``, or a fresh
+``NUMBA_CACHE_DIR``) and run ``normalgrasp warmup``.
 """
 
 import sys

@@ -2,8 +2,8 @@
 the bounds of a cloud.
 
 A kernel of another module that inlines :func:`cell_range` keeps its own cached copy: numba's
-cache checks only the file a kernel is defined in, so after a change here touch the callers
-(``kernels/boxes.py``, ``closing.py``, ``sampling.py``) or clear their ``__pycache__``."""
+cache checks only the file a kernel is defined in, so after a change here clear the caches (see
+:mod:`normalgrasp.kernels`)."""
 
 from __future__ import annotations
 
