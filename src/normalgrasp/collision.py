@@ -23,10 +23,32 @@ thesis's rule.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
-BOXES = ("palm", "finger_left", "finger_right")
+from .gripper import Hand
+
+
+class Verdict(IntEnum):
+    """The collision stage's verdict on a candidate, in the order the tests run (cheapest first);
+    :attr:`reason` is how reports and ``grasps.json`` name it."""
+
+    FREE = 0
+    BELOW_TABLE = 1
+    OUTSIDE_CONE = 2
+    FAR_PAD_OCCLUDED = 3
+    UNREACHABLE = 4
+    HITS_POINTS = 5
+    PALM_OCCLUDED = 6
+
+    @property
+    def reason(self) -> str:
+        return REASONS[self]
+
+
+REASONS = ("free", "below table plane", "outside approach cone", "far pad in occluded space", "unreachable",
+           "hand hits points", "palm in occluded space")
 
 
 @dataclass(frozen=True)
@@ -137,58 +159,19 @@ def palm_occluded(grasps2world: np.ndarray, gripper, free_space, params: Collisi
 
 def hand_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams, margins: bool = True):
     """Centres and half sizes ``(n, 3, 3)`` of the palm and the two swept fingers, gripper frame,
-    grown by the clearance margins (``margins=False``: the hand itself)."""
-    centres, halves = _swept_boxes(gripper, widths, openings, params)
-    if margins:
-        palm, finger, back = params.palm_margin, params.finger_margin, params.pad_back_margin
-        halves[:, 0] += palm
-        # the fingers grow beside (y), ahead (z, the fingertips) and behind the pads (outward x);
-        # their inner faces stay at the contacts
-        halves[:, 1:, 0] += 0.5 * back
-        halves[:, 1:, 1] += finger
-        halves[:, 1:, 2] += 0.5 * finger
-        centres[:, 1, 0] -= 0.5 * back
-        centres[:, 2, 0] += 0.5 * back
-        centres[:, 1:, 2] += 0.5 * finger
-    return centres, halves
+    grown by the clearance margins (``margins=False``: the hand itself): :meth:`~normalgrasp.gripper.Hand.checked`."""
+    return gripper.hand.checked(widths, openings, params, margins)
 
 
 def open_hand_boxes(gripper, openings: np.ndarray, params: CollisionParams):
-    """Centres and half sizes ``(n, 3, 3)`` of the palm (extended back along the approach) and the
-    two fingers held open at ``openings``, gripper frame, without margins: the hand on its way in."""
-    openings = np.asarray(openings, dtype=float)
-    centres, halves = _swept_boxes(gripper, openings - 2 * params.contact_tolerance, openings, params)
-    return centres, halves
+    """The hand on its way in, fingers open at ``openings``: :meth:`~normalgrasp.gripper.Hand.open`."""
+    return gripper.hand.open(openings, params)
 
 
 def plane_clearances(params: CollisionParams) -> np.ndarray:
-    """How far (m) above the table plane each of the boxes of :func:`hand_boxes` must stay:
-    the palm its margin (at least ``plane_clearance``), the fingers ``plane_clearance``."""
-    return np.array([max(params.plane_clearance, params.palm_margin), params.plane_clearance, params.plane_clearance])
-
-
-def _swept_boxes(gripper, widths: np.ndarray, openings: np.ndarray, params: CollisionParams):
-    n = len(widths)
-    t, ph = gripper.finger_thickness, gripper.pad_height
-    palm = np.asarray(gripper.palm_size)
-    front = gripper.palm_front_z
-    centres = np.zeros((n, 3, 3))
-    halves = np.zeros((n, 3, 3))
-    palm_depth = palm[2] + params.approach_distance
-    centres[:, 0] = [0.0, 0.0, front - 0.5 * palm_depth]
-    halves[:, 0] = [0.5 * palm[0], 0.5 * palm[1], 0.5 * palm_depth]
-    outer = 0.5 * openings + t
-    inner = 0.5 * widths + params.contact_tolerance
-    finger_x = 0.5 * (outer + inner)
-    finger_half = np.stack([0.5 * (outer - inner),
-                            np.full(n, 0.5 * max(gripper.finger_depth, gripper.pad_width)),
-                            np.full(n, 0.5 * (0.5 * ph - front))], axis=1)
-    finger_z = 0.5 * (0.5 * ph + front)
-    centres[:, 1] = np.stack([-finger_x, np.zeros(n), np.full(n, finger_z)], axis=1)
-    centres[:, 2] = np.stack([finger_x, np.zeros(n), np.full(n, finger_z)], axis=1)
-    halves[:, 1] = finger_half
-    halves[:, 2] = finger_half
-    return centres, halves
+    """How far (m) above the table plane each of the boxes of :func:`hand_boxes` must stay
+    (:meth:`~normalgrasp.gripper.Hand.plane_clearances`)."""
+    return Hand.plane_clearances(params)
 
 
 def boxes_world(grasps2world: np.ndarray, centres: np.ndarray):
@@ -218,12 +201,64 @@ def count_points_in_hand(points_world: np.ndarray, grid, grasps2world: np.ndarra
                          points_in_cells=None) -> np.ndarray:
     """Points inside the hand boxes per candidate (exact up to ``limit + 1``). ``points_in_cells``:
     ``grid.in_cell_order(points_world)[0]`` when the caller already has it."""
-    from ._kernels import count_in_boxes
+    from .kernels.boxes import OrientedBoxes, count_in_boxes
 
     counts = np.zeros(len(grasps2world), dtype=np.int64)
     if len(grasps2world):
         if points_in_cells is None:
             points_in_cells = grid.in_cell_order(points_world)[0]
-        count_in_boxes(points_in_cells, *grid.arrays(), np.ascontiguousarray(grasps2world[:, :3, :3]),
-                       np.ascontiguousarray(boxes_world(grasps2world, centres)), np.ascontiguousarray(halves), int(limit), counts)
+        boxes = OrientedBoxes(np.ascontiguousarray(grasps2world[:, :3, :3]),
+                              np.ascontiguousarray(boxes_world(grasps2world, centres)), np.ascontiguousarray(halves))
+        count_in_boxes(points_in_cells, grid.arrays(), boxes, int(limit), counts)
     return counts
+
+
+class HandCheck:
+    """The collision verdicts of candidates (thesis step 7 and the tests beyond it), recorded as
+    they are found: ``check(idx) -> (free (m,) bool, grasps2world (m, 4, 4))`` of the candidates
+    ``idx``, as :func:`normalgrasp.ranking.select` calls it, best candidates first.
+
+    candidates : :class:`normalgrasp.contacts.Candidates`; points_world : (n, 3) the surface
+    points, metres, with their ``grid`` and ``points_in_cells`` (``grid.in_cell_order(points_world)[0]``);
+    plane : the table plane or None; free_space : what a single view saw
+    (:class:`normalgrasp.completion.FreeSpace`), None for a complete cloud (the view tests are
+    skipped); reachable : the robot's ``(m, 4, 4) -> (m,) bool`` test, or None.
+    ``verdicts`` : (len(candidates),) int8, the :class:`Verdict` of each candidate checked, -1 for the others.
+    """
+
+    def __init__(self, candidates, points_world, grid, points_in_cells, gripper, params: CollisionParams, plane,
+                 free_space=None, reachable=None):
+        self.candidates, self.points_world, self.grid, self.points_in_cells = candidates, points_world, grid, points_in_cells
+        self.gripper, self.params, self.plane, self.free_space, self.reachable = gripper, params, plane, free_space, reachable
+        self.check_view = free_space is not None and params.max_occluded < 1
+        self.check_palm = free_space is not None and params.palm_max_occluded < 1
+        self.verdicts = np.full(len(candidates), -1, dtype=np.int8)
+
+    def __call__(self, idx: np.ndarray):
+        from .errors import InputError
+
+        cands, g, p = self.candidates, self.gripper, self.params
+        poses = cands.poses(idx)
+        centres, halves = hand_boxes(g, cands.widths[idx], cands.openings[idx], p)
+        why = np.zeros(len(idx), dtype=np.int8)
+        why[~clear_of_table(poses, g, cands.widths[idx], cands.openings[idx], self.plane, p)] = Verdict.BELOW_TABLE
+        why[(why == Verdict.FREE) & ~within_cone(poses, p)] = Verdict.OUTSIDE_CONE
+        if self.check_view:
+            seen = np.flatnonzero((why == Verdict.FREE) & ~cands.guessed[idx])
+            hidden = occluded_fraction(poses[seen], cands.widths[idx[seen]], g, self.free_space, p.contact_tolerance)
+            why[seen[hidden > p.max_occluded]] = Verdict.FAR_PAD_OCCLUDED
+        if self.reachable is not None and (why == Verdict.FREE).any():
+            ok = np.flatnonzero(why == Verdict.FREE)
+            mask = np.asarray(self.reachable(poses[ok]), dtype=bool)
+            if mask.shape != (len(ok),):
+                raise InputError(f"reachable() must return a bool mask of shape ({len(ok)},), got {mask.shape}")
+            why[ok[~mask]] = Verdict.UNREACHABLE
+        ok = np.flatnonzero(why == Verdict.FREE)
+        counts = count_points_in_hand(self.points_world, self.grid, poses[ok], centres[ok], halves[ok], p.max_points,
+                                      self.points_in_cells)
+        why[ok[counts > p.max_points]] = Verdict.HITS_POINTS
+        if self.check_palm:  # last: the costliest test, on the candidates every other one let through
+            ok = np.flatnonzero(why == Verdict.FREE)
+            why[ok[palm_occluded(poses[ok], g, self.free_space, p) > p.palm_max_occluded]] = Verdict.PALM_OCCLUDED
+        self.verdicts[idx] = why
+        return why == Verdict.FREE, poses
