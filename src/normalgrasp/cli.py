@@ -1,7 +1,8 @@
 """The command line: ``normalgrasp detect | view | sim``.
 
 Every error a user can cause ends in one line on stderr and a non-zero exit code
-(``--debug`` shows the traceback); outputs are written atomically or not at all.
+(``--debug`` shows the traceback); a run's outputs are written together or not at all
+(:func:`normalgrasp.io.output_set`), also when Ctrl-C (exit 130) or SIGTERM (exit 143) ends it.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 from .errors import NormalGraspError
 
 EXIT_NO_GRASP = 5
+EXIT_SIGINT, EXIT_SIGTERM = 130, 143  # 128 + the signal's number, as a shell reports a signal
 SUFFIXES = {"json": ".json", "graspnet": ".npy"}  # what each --format writes
 
 
@@ -66,7 +68,7 @@ def _add_detect(sub):
 def run_detect(args) -> int:
     from .config import load_config
     from .errors import InputError
-    from .io import check_output, load_camera_pose, load_cloud, write_graspnet, write_json
+    from .io import check_output, load_camera_pose, load_cloud, output_set, write_graspnet, write_json
     from .pipeline import detect
 
     if args.top is not None and args.top < 1:
@@ -103,14 +105,15 @@ def run_detect(args) -> int:
     result = detect(cloud, config=config, progress=progress)
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
     progress.close()
-    if args.format == "graspnet":
-        write_graspnet(result, output)
-    else:
-        write_json(result, output)
-    if args.html or args.png:
-        from .viz import render
+    with output_set():  # the grasps file and the views: all of them or none
+        if args.format == "graspnet":
+            write_graspnet(result, output)
+        else:
+            write_json(result, output)
+        if args.html or args.png:
+            from .viz import render
 
-        render(result, cloud, html=args.html, png=args.png)
+            render(result, cloud, html=args.html, png=args.png)
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
     elif not args.quiet:
@@ -259,10 +262,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread as Ctrl-C raises KeyboardInterrupt, so that a run ends
+    the same way: its temporary files removed, its earlier outputs kept."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    import signal
+    import threading
+
+    args = None
+    main_thread = threading.current_thread() is threading.main_thread()  # where Python runs signal handlers
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
+        args = build_parser().parse_args(argv)
         return int(args.run(args) or 0)
     except NormalGraspError as exc:
         if getattr(args, "debug", False):
@@ -270,10 +287,16 @@ def main(argv=None) -> int:
         print(f"normalgrasp: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("normalgrasp: interrupted", file=sys.stderr)
-        return 130
+        print("normalgrasp: interrupted (SIGINT)", file=sys.stderr)
+        return EXIT_SIGINT
+    except Terminated:
+        print("normalgrasp: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_SIGTERM
     except (OSError, MemoryError) as exc:
         if getattr(args, "debug", False):
             raise
         print(f"normalgrasp: error: {exc}", file=sys.stderr)
         return 1
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)

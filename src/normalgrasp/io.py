@@ -9,15 +9,20 @@ parses PCD itself) before a reader trusts it, and refuses a file larger than its
 (``MAX_POINTS``, ``MAX_BYTES``), so a malformed file ends in one InputError line.
 
 Writers are atomic: they write a temporary file beside the target and rename it, so a
-failed run never leaves a partly written output.
+failed run never leaves a partly written output; the outputs of one run are renamed together
+(:func:`output_set`), so an interrupted run leaves all of the earlier ones.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import os
 import pickle
+import signal
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -350,24 +355,131 @@ def check_output(path, inputs=()) -> Path:
 
 
 def write_atomic(path, write) -> None:
-    """Call ``write(file)`` on a temporary file beside ``path`` and rename it into place."""
-    path = check_output(path)
+    """Call ``write(file)`` on a temporary file beside ``path`` and rename it into place.
+
+    Inside :func:`output_set` the rename waits for the end of the set."""
+    pending = _PENDING.get()
+    if pending is None:
+        with output_set():
+            write_atomic(path, write)
+        return
+    pending.add(path, write)
+
+
+_PENDING = contextvars.ContextVar("normalgrasp_pending_outputs", default=None)
+
+
+@contextlib.contextmanager
+def output_set():
+    """The outputs written in this block (by :func:`write_atomic`, :func:`write_json`, the viewers)
+    form a set: all of them are written, or none.
+
+    Each is written to a temporary file beside its target; when the block ends they are renamed
+    into place one after the other, with SIGINT and SIGTERM held back until the last rename (and
+    each target folder locked against other runs' sets). An exception or a signal before then
+    removes the temporary files and leaves every earlier output as it was.
+    """
+    pending = _Pending()
+    token = _PENDING.set(pending)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    except OSError as exc:
-        raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
-    try:
+        yield
+        _PENDING.reset(token)
+        token = None
+        pending.commit()
+    finally:
+        if token is not None:
+            _PENDING.reset(token)
+        pending.discard()
+
+
+class _Pending:
+    """The temporary files of an :func:`output_set`, with the targets they will replace."""
+
+    def __init__(self):
+        self.files = []  # (temporary path, target path)
+
+    def add(self, path, write) -> None:
+        path = check_output(path)
+        if any(target == path.absolute() for _, target in self.files):
+            raise InputError(f"output '{path}' is named twice; give each output its own path")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with signals_deferred():  # the temporary file is known before a signal can end the run
+                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+                self.files.append((tmp, path.absolute()))
+        except OSError as exc:
+            raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
         with os.fdopen(fd, "wb") as f:
             write(f)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+
+    def commit(self) -> None:
+        with signals_deferred(), _folders_locked({target.parent for _, target in self.files}):
+            while self.files:
+                tmp, target = self.files[0]
+                try:
+                    os.replace(tmp, target)
+                except OSError as exc:
+                    raise InputError(f"cannot write '{target}' ({exc.strerror})") from None
+                self.files.pop(0)
+
+    def discard(self) -> None:
+        with signals_deferred():
+            for tmp, _ in self.files:
+                try:
+                    os.unlink(tmp)
+                except FileNotFoundError:
+                    pass
+            self.files.clear()
+
+
+@contextlib.contextmanager
+def signals_deferred():
+    """SIGINT and SIGTERM held back in this block and raised again when it ends.
+
+    Python runs signal handlers in the main thread only, so the handlers are swapped for ones
+    that note the signal (a thread's signal mask would not do: another thread, numba's or
+    Open3D's, takes the signal and Python still raises in the main thread). In another thread
+    the block is plain: signals do not interrupt it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught, previous = [], {}
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, lambda signum, frame: caught.append(signum))
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+        if caught:
+            signal.raise_signal(caught[0])
+
+
+@contextlib.contextmanager
+def _folders_locked(folders):
+    """An exclusive ``flock`` on each folder (in sorted order, so two sets cannot deadlock): two
+    runs renaming outputs into the same folder take turns, so neither ends with a mix of both."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: each rename is still atomic
+        yield
+        return
+    fds = []
+    try:
+        for folder in sorted(str(f) for f in folders):
+            try:
+                fd = os.open(folder, os.O_RDONLY)
+            except OSError:  # a folder we may write but not read: no lock, each rename still atomic
+                continue
+            fds.append(fd)
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        for fd in fds:
+            os.close(fd)  # closing releases the lock
 
 
 def write_json(result, path) -> None:

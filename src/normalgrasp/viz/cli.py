@@ -16,7 +16,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Write the views of ``args.grasps``; user errors raise :class:`~normalgrasp.errors.InputError`."""
-    from ..io import check_output, load_camera_pose, load_cloud
+    from ..io import check_output, load_camera_pose, load_cloud, output_set
     from . import scene_from_dict, load_grasps_json, write_html, write_png
 
     for output in (args.output, args.png):
@@ -28,11 +28,12 @@ def run(args) -> int:
         camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
         cloud = load_cloud(args.cloud, units=args.units, camera2world=camera2world)
     scene = scene_from_dict(data, cloud, source=str(args.grasps))
-    write_html(scene, args.output)
     written = [args.output]
-    if args.png is not None:
-        write_png(scene, args.png)
-        written.append(args.png)
+    with output_set():  # the page and the image: both or neither
+        write_html(scene, args.output)
+        if args.png is not None:
+            write_png(scene, args.png)
+            written.append(args.png)
     if not args.quiet:
         print(f"{len(scene.scores)} grasps -> {', '.join(written)}")
     return 0
