@@ -163,3 +163,111 @@ def test_a_set_waits_while_another_run_renames_into_the_same_folder(tmp_path):
     os.close(fd)
     writer.join(10)
     assert not writer.is_alive() and target.read_bytes() == b"new\n"
+
+
+ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
+
+
+def test_a_pipe_is_written_not_replaced(tmp_path):
+    import stat
+
+    from normalgrasp.io import write_atomic
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    received = []
+    reader = threading.Thread(target=lambda: received.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    write_atomic(fifo, lambda f: f.write(b"grasps\n"))
+    reader.join(10)
+    assert received == [b"grasps\n"]
+    assert stat.S_ISFIFO(fifo.lstat().st_mode) and sorted(p.name for p in tmp_path.iterdir()) == ["fifo"]
+
+
+@pytest.fixture
+def null_device(tmp_path):
+    """A character device to write to: a private twin of /dev/null when root (so that a
+    regression cannot replace the real one), else /dev/null (which a user cannot replace)."""
+    if not ROOT:
+        return "/dev/null"
+    import stat
+
+    path = tmp_path / "null"
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except OSError as exc:  # a folder on a nodev mount, a container without mknod
+        pytest.skip(f"cannot make a device node: {exc}")
+    return path
+
+
+def test_a_character_device_is_written_not_replaced(null_device, tmp_path):
+    import stat
+
+    from normalgrasp.io import output_set, write_atomic
+
+    before = os.stat(null_device)
+    with output_set():
+        write_atomic(null_device, lambda f: f.write(b"grasps\n"))
+        write_atomic(null_device, lambda f: f.write(b"view\n"))  # a device may take several outputs
+        write_atomic(tmp_path / "g.json", lambda f: f.write(b"{}\n"))
+    after = os.lstat(null_device)
+    assert stat.S_ISCHR(after.st_mode) and (after.st_ino, after.st_rdev) == (before.st_ino, before.st_rdev)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")] and (tmp_path / "g.json").exists()
+
+
+def test_cli_writes_to_dev_null(scene, null_device):
+    import stat
+
+    folder, _ = scene
+    proc = subprocess.run([sys.executable, "-m", "normalgrasp", "detect", str(folder / "box.npy"), "-o", str(null_device),
+                           "--html", str(null_device), "--quiet"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert stat.S_ISCHR(os.lstat(null_device).st_mode)
+
+
+def test_a_symbolic_link_is_followed_and_kept(tmp_path):
+    from normalgrasp.io import write_atomic
+
+    (tmp_path / "runs").mkdir()
+    target = tmp_path / "runs" / "g.json"
+    target.write_bytes(b"earlier\n")
+    link = tmp_path / "latest.json"
+    link.symlink_to(target)
+    write_atomic(link, lambda f: f.write(b"new\n"))
+    assert link.is_symlink() and target.read_bytes() == b"new\n"
+    dangling = tmp_path / "next.json"
+    dangling.symlink_to(tmp_path / "runs" / "next.json")
+    write_atomic(dangling, lambda f: f.write(b"new\n"))
+    assert dangling.is_symlink() and (tmp_path / "runs" / "next.json").read_bytes() == b"new\n"
+
+
+def test_sockets_block_devices_and_others_links_are_refused(tmp_path):
+    import socket
+    import stat
+
+    from normalgrasp.errors import InputError
+    from normalgrasp.io import write_atomic
+
+    server = socket.socket(socket.AF_UNIX)
+    server.bind(str(tmp_path / "sock"))
+    refused = {tmp_path / "sock": "a socket"}
+    if ROOT:
+        try:
+            os.mknod(tmp_path / "disk", stat.S_IFBLK | 0o600, os.makedev(7, 200))
+            refused[tmp_path / "disk"] = "a block device"
+        except OSError:
+            pass
+        victim = tmp_path / "victim"
+        victim.write_bytes(b"keep\n")
+        (tmp_path / "planted").symlink_to(victim)
+        os.lchown(tmp_path / "planted", 12345, 12345)
+        refused[tmp_path / "planted"] = "owned by another user"
+    try:
+        for path, words in refused.items():
+            with pytest.raises(InputError, match=words):
+                write_atomic(path, lambda f: f.write(b"x"))
+    finally:
+        server.close()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    if ROOT:
+        assert (tmp_path / "victim").read_bytes() == b"keep\n"

@@ -21,9 +21,11 @@ import json
 import os
 import pickle
 import signal
+import stat
 import tempfile
 import threading
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -340,18 +342,48 @@ def _read_numpy(path: Path, intrinsics):
 
 def check_output(path, inputs=()) -> Path:
     """``path`` as a Path, or an InputError naming it, before anything is written, when it is one
-    of the files ``inputs``, a directory, or in a folder that cannot be written."""
+    of the files ``inputs``, a directory, in a folder that cannot be written, a block device or a
+    socket, or a symbolic link owned by another user (see :func:`destination`)."""
+    path = Path(path)
+    destination(path, inputs)
+    return path
+
+
+def destination(path, inputs=()) -> "tuple[Path, bool]":
+    """Where the bytes for the output ``path`` go, checked, and whether they are written there
+    directly (True: a character device such as ``/dev/null``, or a pipe) rather than to a
+    temporary file renamed into place (False: a regular file, or a new one).
+
+    A symbolic link is followed: its target is replaced, the link kept. A link owned by another
+    user (root excepted) is refused, so that a link planted in a shared folder cannot turn an
+    output into an overwrite of the planter's choice."""
     path = Path(path)
     if any(Path(i).is_file() and path.resolve() == Path(i).resolve() for i in inputs if i is not None):
         raise InputError(f"output '{path}' is an input file: it would be overwritten; give another output path")
-    if path.is_dir():
+    if path.is_symlink() and hasattr(os, "geteuid") and path.lstat().st_uid not in (0, os.geteuid()):
+        raise InputError(f"output '{path}' is a symbolic link owned by another user: not followed; give another path")
+    try:
+        mode = path.stat().st_mode
+    except (FileNotFoundError, NotADirectoryError):  # new, a link to a file not yet written, or under a file
+        mode = None
+    except OSError as exc:
+        raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
+    if mode is not None and (stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)):
+        if not os.access(path, os.W_OK):
+            raise InputError(f"cannot write '{path}': it is not writable")
+        return path.absolute(), True
+    if mode is not None and stat.S_ISDIR(mode):
         raise InputError(f"output '{path}' is a directory; give a file name")
-    folder = next(p for p in path.absolute().parents if p.exists())  # the one that holds, or will hold, path
+    if mode is not None and not stat.S_ISREG(mode):
+        kind = "a block device" if stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file"
+        raise InputError(f"output '{path}' is {kind}; outputs are files, character devices (/dev/null) or pipes")
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path.absolute()
+    folder = next(p for p in target.parents if p.exists())  # the one that holds, or will hold, the file
     if not folder.is_dir():
         raise InputError(f"cannot write '{path}': '{folder}' is a file, not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError(f"cannot write '{path}': the folder '{folder}' is not writable")
-    return path
+    return target, False
 
 
 def write_atomic(path, write) -> None:
@@ -377,7 +409,9 @@ def output_set():
     Each is written to a temporary file beside its target; when the block ends they are renamed
     into place one after the other, with SIGINT and SIGTERM held back until the last rename (and
     each target folder locked against other runs' sets). An exception or a signal before then
-    removes the temporary files and leaves every earlier output as it was.
+    removes the temporary files and leaves every earlier output as it was. An output that is a
+    character device or a pipe (``/dev/null``, ``/dev/stdout``, a FIFO) is never renamed onto:
+    its bytes are kept in memory and written to it when the block ends, before the renames.
     """
     pending = _Pending()
     token = _PENDING.set(pending)
@@ -393,20 +427,27 @@ def output_set():
 
 
 class _Pending:
-    """The temporary files of an :func:`output_set`, with the targets they will replace."""
+    """The temporary files of an :func:`output_set`, with the targets they will replace, and the
+    bytes for the devices and pipes it writes directly."""
 
     def __init__(self):
         self.files = []  # (temporary path, target path)
+        self.streams = []  # (path, bytes)
 
     def add(self, path, write) -> None:
-        path = check_output(path)
-        if any(target == path.absolute() for _, target in self.files):
+        target, direct = destination(path)
+        if not direct and target in [t for _, t in self.files]:  # a device or a pipe may take several
             raise InputError(f"output '{path}' is named twice; give each output its own path")
+        if direct:  # a device or a pipe cannot be renamed onto: its bytes wait for the commit
+            buffer = BytesIO()
+            write(buffer)
+            self.streams.append((target, buffer.getvalue()))
+            return
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
+            target.parent.mkdir(parents=True, exist_ok=True)
             with signals_deferred():  # the temporary file is known before a signal can end the run
-                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-                self.files.append((tmp, path.absolute()))
+                fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+                self.files.append((tmp, target))
         except OSError as exc:
             raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
         with os.fdopen(fd, "wb") as f:
@@ -416,6 +457,13 @@ class _Pending:
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
 
     def commit(self) -> None:
+        for path, data in self.streams:  # first, as they may block (a pipe waits for its reader)
+            try:
+                with open(path, "wb") as f:
+                    f.write(data)
+            except OSError as exc:
+                raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
+        self.streams.clear()
         with signals_deferred(), _folders_locked({target.parent for _, target in self.files}):
             while self.files:
                 tmp, target = self.files[0]
@@ -433,6 +481,7 @@ class _Pending:
                 except FileNotFoundError:
                     pass
             self.files.clear()
+            self.streams.clear()
 
 
 @contextlib.contextmanager
