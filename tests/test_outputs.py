@@ -69,7 +69,21 @@ DRIVER = textwrap.dedent("""
             print("ready", flush=True)
             time.sleep(1.0)
 
+    def detect_meeting_a_signal(*args, **kwargs):  # as a library meets one: it drops the exception or converts it
+        result = detect(*args, **kwargs)
+        try:
+            signal.raise_signal(signal.SIGTERM)
+            time.sleep(1)
+        except BaseException as exc:
+            if window == "converted by a library":
+                raise ImportError("initialization failed") from exc
+        return result
+
     io._Pending.commit, os.replace = slow_commit, slow_replace
+    if window in ("dropped by a library", "converted by a library"):
+        import signal
+        import normalgrasp.pipeline
+        detect, normalgrasp.pipeline.detect = normalgrasp.pipeline.detect, detect_meeting_a_signal
     sys.exit(main(sys.argv[3:]))
 """)
 
@@ -107,6 +121,17 @@ def test_a_signal_at_any_moment_of_a_real_run(scene, delay, signum):
     assert proc.returncode == EXIT[signum], stderr
     assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr, stderr
     assert outcome(folder, earlier) in ("earlier", "new")
+
+
+@pytest.mark.parametrize("window", ["dropped by a library", "converted by a library"])
+def test_a_signal_whose_exception_a_library_drops_or_converts_still_ends_the_run(scene, window):
+    folder, earlier = scene
+    restore(folder, earlier)
+    proc = subprocess.run([sys.executable, "-c", DRIVER, window, str(folder), *detect_command(folder)[3:]],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 143, proc.stderr
+    assert proc.stderr.strip() == "normalgrasp: terminated (SIGTERM)"
+    assert outcome(folder, earlier) == "earlier"
 
 
 def test_a_failing_output_leaves_the_outputs_written_before_it(tmp_path):

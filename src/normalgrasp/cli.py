@@ -16,7 +16,7 @@ from pathlib import Path
 from .errors import NormalGraspError
 
 EXIT_NO_GRASP = 5
-EXIT_SIGINT, EXIT_SIGTERM = 130, 143  # 128 + the signal's number, as a shell reports a signal
+EXIT_SIGNAL = 128  # + the signal's number, as a shell reports it: 130 for SIGINT (Ctrl-C), 143 for SIGTERM
 SUFFIXES = {"json": ".json", "graspnet": ".npy"}  # what each --format writes
 
 
@@ -97,6 +97,7 @@ def run_detect(args) -> int:
     if args.complete:
         overrides["normals"] = {"orientation": "outward"}
     config = load_config(args.config, gripper=args.gripper, seed=args.seed, **overrides)
+    _import_open3d()
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
     t0 = time.perf_counter()
@@ -123,6 +124,16 @@ def run_detect(args) -> int:
         print(f"normalgrasp: no grasp found: {result.reason}", file=sys.stderr)
         return EXIT_NO_GRASP
     return 0
+
+
+def _import_open3d() -> None:
+    """Import Open3D with Ctrl-C and SIGTERM held back (about a second): its module init turns an
+    exception raised in it into "ImportError: initialization failed" and, at exit, prints a page
+    of its allocations; a signal then takes effect once the import is done."""
+    from .io import signals_deferred
+
+    with signals_deferred():
+        import open3d  # noqa: F401
 
 
 def _add_demo(sub):
@@ -189,6 +200,7 @@ def run_fuse(args) -> int:
     from .io import check_output, load_camera_pose, read_depth, write_atomic
 
     check_output(args.output, args.frames + args.poses)
+    _import_open3d()
     if len(args.poses) != len(args.frames):
         raise _usage(f"--poses needs one pose per frame: {len(args.frames)} frames, {len(args.poses)} poses")
     if not args.voxel > 0:
@@ -262,41 +274,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised in the main thread as Ctrl-C raises KeyboardInterrupt, so that a run ends
-    the same way: its temporary files removed, its earlier outputs kept."""
-
-
-def _raise_terminated(signum, frame):
-    raise Terminated()
-
-
 def main(argv=None) -> int:
+    """Run the command line on ``argv`` (default ``sys.argv[1:]``) and return its exit code.
+
+    SIGINT and SIGTERM raise :class:`~normalgrasp.errors.Interrupted` while it runs. As the
+    program (``argv`` None: the console script, ``python -m normalgrasp``) it ignores them once it
+    returns, as the run is over and the process only exits; called with ``argv``, it puts back
+    the handlers it found."""
     import signal
     import threading
 
+    from .errors import SIGNALLED, Interrupted, check_interrupted, raise_interrupted
+
     args = None
     main_thread = threading.current_thread() is threading.main_thread()  # where Python runs signal handlers
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+    SIGNALLED.clear()
+    signals = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, raise_interrupted) for s in signals} if main_thread else {}
+    unraisable = sys.unraisablehook
+    sys.unraisablehook = lambda u: None if isinstance(u.exc_value, Interrupted) else unraisable(u)  # noted anyway
     try:
         args = build_parser().parse_args(argv)
-        return int(args.run(args) or 0)
-    except NormalGraspError as exc:
-        if getattr(args, "debug", False):
+        code = int(args.run(args) or 0)
+        check_interrupted()
+        return code
+    except BaseException as exc:
+        if SIGNALLED and not isinstance(exc, SystemExit):  # also what a library made of the interrupt (an ImportError)
+            signum = SIGNALLED[0]
+            verb = "terminated" if signum == signal.SIGTERM else "interrupted"
+            print(f"normalgrasp: {verb} ({signal.Signals(signum).name})", file=sys.stderr)
+            return EXIT_SIGNAL + signum
+        if isinstance(exc, KeyboardInterrupt):  # SIGINT under a handler that is not ours
+            print("normalgrasp: interrupted (SIGINT)", file=sys.stderr)
+            return EXIT_SIGNAL + signal.SIGINT
+        if not isinstance(exc, (NormalGraspError, OSError, MemoryError)) or getattr(args, "debug", False):
             raise
         print(f"normalgrasp: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("normalgrasp: interrupted (SIGINT)", file=sys.stderr)
-        return EXIT_SIGINT
-    except Terminated:
-        print("normalgrasp: terminated (SIGTERM)", file=sys.stderr)
-        return EXIT_SIGTERM
-    except (OSError, MemoryError) as exc:
-        if getattr(args, "debug", False):
-            raise
-        print(f"normalgrasp: error: {exc}", file=sys.stderr)
-        return 1
+        return exc.exit_code if isinstance(exc, NormalGraspError) else 1
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = unraisable
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_IGN if argv is None else signal.SIG_DFL if handler is None else handler)

@@ -49,3 +49,32 @@ def require(module: str, extra: str):
             f"this feature needs the optional package '{module.split('.')[0]}': "
             f"pip install 'normalgrasp[{extra}]'"
         ) from exc
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT (Ctrl-C) or SIGTERM while the command line runs: raised by :func:`raise_interrupted`,
+    the handler ``normalgrasp.cli.main`` installs, so that both end a run as Ctrl-C does (its
+    temporary files removed, earlier outputs kept) with exit code 128 + the signal's number.
+
+    A subclass, not KeyboardInterrupt itself: CPython kills itself with SIGINT at exit when a
+    KeyboardInterrupt ever left code run by ``PyRun_String`` (as a C extension's import may
+    run), even one caught later, and would replace the exit code and its message."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+SIGNALLED = []  # the signals raise_interrupted has seen in this process
+
+
+def raise_interrupted(signum, frame):
+    SIGNALLED.append(signum)
+    raise Interrupted(signum)
+
+
+def check_interrupted() -> None:
+    """Raise :class:`Interrupted` again when a signal came whose exception a library swallowed
+    (a ctypes callback, as llvmlite's, prints an exception raised in it and drops it)."""
+    if SIGNALLED:
+        raise Interrupted(SIGNALLED[0])

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from . import untrusted
-from .errors import InputError
+from .errors import InputError, check_interrupted
 from .frames import as_floats, check_transform, transform_points, rotate_vectors
 
 UNITS = {"m": 1.0, "mm": 0.001}
@@ -419,6 +419,7 @@ def output_set():
         yield
         _PENDING.reset(token)
         token = None
+        check_interrupted()  # a signal whose exception a library swallowed still stops the set
         pending.commit()
     finally:
         if token is not None:
