@@ -54,7 +54,7 @@ ROWS = b"0.1 0.2 0.6 1 0 0\n0.2 0.1 0.6 0 1 0\n0.1 0.1 0.7 0 0 1\n"
     ("binary.pcd", pcd_text("x y z", data="binary") + bytes(30), ("truncated", "36 bytes")),
     ("packed.pcd", pcd_text("x y z", data="binary_compressed") + struct.pack("<II", 100, 36) + bytes(8), ("truncated",)),
     ("lzf.pcd", pcd_text("x y z", data="binary_compressed") + struct.pack("<II", 2, 36) + bytes([0x20, 0x05]), ("corrupt",)),
-    ("huge.pcd", pcd_text("x y z", width=10**11) + ROWS, ("limit of 50000000",)),
+    ("huge.pcd", pcd_text("x y z", width=10**11) + ROWS, (f"limit of {untrusted.MAX_POINTS}",)),
 ])
 def test_malformed_pcd_is_refused_in_one_line(reader, name, data, words):
     outcome, message = reader(name, data)
@@ -121,7 +121,7 @@ def ply(n_header, n_rows, binary=True, faces=0):
     ("claims.ply", ply(20, 10), ("truncated", "240 bytes")),
     ("ascii.ply", ply(20, 10, binary=False), ("truncated", "20 entries", "10 lines")),
     ("faces.ply", ply(10, 10, faces=1000), ("truncated",)),
-    ("huge.ply", ply(2**31 - 1, 10), ("limit of 50000000",)),
+    ("huge.ply", ply(2**31 - 1, 10), (f"limit of {untrusted.MAX_POINTS}",)),
     ("normals.ply", ply(3, 3).replace(b"property float z\n", b"property float z\nproperty float nx\n"), ("nx, ny, nz",)),
 ])
 def test_lying_ply_headers_are_refused_before_open3d_reads(reader, name, data, words):
@@ -162,7 +162,7 @@ def test_malformed_numpy_files_are_refused_in_one_line(tmp_path):
                                            bytes(24)), "must hold numbers"),
         "strings.npy": (npy_with_header("{'descr': '<U3', 'fortran_order': False, 'shape': (3,), }", bytes(36)), "must hold numbers"),
         "huge.npy": (npy_with_header("{'descr': '<f8', 'fortran_order': False, 'shape': (100000000000, 3), }"),
-                     "limit of 50000000"),
+                     f"limit of {untrusted.MAX_POINTS}"),
         "short.npy": (npy_with_header("{'descr': '<f8', 'fortran_order': False, 'shape': (100, 3), }", bytes(80)), "truncated"),
         "object.npz": (npz_bytes(tmp_path, points=np.array([None, 1], dtype=object)), "pickled"),
     }
@@ -181,7 +181,7 @@ def test_a_huge_png_header_is_refused_before_decoding(tmp_path):
     path = tmp_path / "huge.png"
     path.write_bytes(bytes(data))
     out = tmp_path / "g.json"
-    check_fails(run("detect", path, "--intrinsics", 500, 500, 2, 2, "-o", out), out, "10000000000 points", "limit of 50000000")
+    check_fails(run("detect", path, "--intrinsics", 500, 500, 2, 2, "-o", out), out, "10000000000 pixels", f"limit of {untrusted.MAX_POINTS}")
     path.write_bytes(fuzzing._png16(np.full((4, 4), 700, np.uint16))[:60])  # truncated image data
     check_fails(run("detect", path, "--intrinsics", 500, 500, 2, 2, "-o", out), out, "truncated or corrupt PNG")
 

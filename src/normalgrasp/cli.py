@@ -62,7 +62,16 @@ def _add_detect(sub):
     p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
     p.add_argument("--png", default=None, help="also write a still image of the result")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of a table")
+    _add_max_points(p)
     p.set_defaults(run=run_detect)
+
+
+def _add_max_points(p):
+    from .untrusted import MAX_POINTS, memory_needed
+
+    p.add_argument("--max-points", type=int, default=None, metavar="N",
+                   help=f"refuse inputs of more than N points or depth pixels (default {MAX_POINTS:,}; detect needs "
+                        f"about 0.3 GB + 160 bytes a point: {memory_needed(MAX_POINTS) / 1e9:.1f} GB at the default)")
 
 
 def run_detect(args) -> int:
@@ -70,6 +79,7 @@ def run_detect(args) -> int:
     from .errors import InputError
     from .io import check_output, load_camera_pose, load_cloud, output_set, write_graspnet, write_json
     from .pipeline import detect
+    from .untrusted import point_limit
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
@@ -101,7 +111,8 @@ def run_detect(args) -> int:
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
     t0 = time.perf_counter()
-    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics)
+    with point_limit(_max_points(args)):
+        cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics)
     load_seconds = time.perf_counter() - t0
     result = detect(cloud, config=config, progress=progress)
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
@@ -190,25 +201,28 @@ def _add_fuse(sub):
                    help="pinhole intrinsics in pixels (unless the frame files carry them)")
     p.add_argument("--voxel", type=float, default=0.002, help="TSDF voxel size, m (default 0.002)")
     p.add_argument("-o", "--output", default="fused.ply", help="output PLY (default fused.ply)")
+    _add_max_points(p)
     p.set_defaults(run=run_fuse)
 
 
 def run_fuse(args) -> int:
     import numpy as np
 
-    from .fusion import Frame, fuse
+    from .fusion import VOXEL_RANGE, Frame, fuse
     from .io import check_output, load_camera_pose, read_depth, write_atomic
+    from .untrusted import point_limit
 
     check_output(args.output, args.frames + args.poses)
     _import_open3d()
     if len(args.poses) != len(args.frames):
         raise _usage(f"--poses needs one pose per frame: {len(args.frames)} frames, {len(args.poses)} poses")
-    if not args.voxel > 0:
-        raise _usage(f"--voxel must be > 0 m, got {args.voxel}")
+    if not VOXEL_RANGE[0] <= args.voxel <= VOXEL_RANGE[1]:  # before the frames are read
+        raise _usage(f"--voxel must be in [{VOXEL_RANGE[0]}, {VOXEL_RANGE[1]}] m, got {args.voxel}")
     frames = []
-    for depth_path, pose_path in zip(args.frames, args.poses):
-        depth, intrinsics = read_depth(depth_path, args.intrinsics)
-        frames.append(Frame(depth, intrinsics, load_camera_pose(pose_path)))
+    with point_limit(_max_points(args)):
+        for depth_path, pose_path in zip(args.frames, args.poses):
+            depth, intrinsics = read_depth(depth_path, args.intrinsics)
+            frames.append(Frame(depth, intrinsics, load_camera_pose(pose_path)))
     points, normals = fuse(frames, voxel=args.voxel)
 
     def write(f):
@@ -249,6 +263,12 @@ def _plugin_failed(name: str, extra: str, error: ImportError) -> int:
     if package is None:
         raise error
     raise MissingExtraError(f"'normalgrasp {name}' needs the optional package '{package}': pip install 'normalgrasp[{extra}]'")
+
+
+def _max_points(args) -> "int | None":
+    if args.max_points is not None and args.max_points < 1:
+        raise _usage(f"--max-points must be >= 1, got {args.max_points}")
+    return args.max_points
 
 
 def _usage(message: str) -> NormalGraspError:

@@ -25,12 +25,14 @@ class Frame:
     camera2world: np.ndarray
 
 
-MAX_RESOLUTION = 512
+MAX_RESOLUTION = 400  # voxels a side: Open3D's volume takes ~48 bytes a voxel, 3.1 GB at 400^3 (6.5 GB at 512^3)
+VOXEL_RANGE = (0.0005, 0.1)  # m, the voxel sizes accepted
 
 
 def fuse(frames, voxel: float = 0.002, truncation: float = 0.008, max_depth: float = 3.0, bounds=None):
     """Integrate ``frames`` (a sequence of :class:`Frame`) into a TSDF with ``voxel`` metre voxels
-    (grown if the frames' bounding box would need more than 512 per side). ``bounds`` =
+    in ``VOXEL_RANGE`` (grown if the frames' bounding box would need more than ``MAX_RESOLUTION``
+    per side, which bounds the memory at about 3 GB). ``bounds`` =
     ``(lo (3,), hi (3,))`` world-frame box to fuse (default: all that the frames saw).
 
     Returns ``points_world (n, 3), normals_world (n, 3)``: the fused surface, normals pointing out
@@ -41,6 +43,10 @@ def fuse(frames, voxel: float = 0.002, truncation: float = 0.008, max_depth: flo
     from .io import points_from_depth
     from .frames import transform_points
 
+    if not VOXEL_RANGE[0] <= voxel <= VOXEL_RANGE[1]:
+        from .errors import ConfigError
+
+        raise ConfigError(f"voxel must be in [{VOXEL_RANGE[0]}, {VOXEL_RANGE[1]}] m, got {voxel}")
     frames = list(frames)
     if len(frames) < 1:
         raise InputError("fuse needs at least one depth frame")

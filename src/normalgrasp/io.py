@@ -77,6 +77,7 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
         raise InputError(f"{source}: points must have shape (n, 3) or (n, 6), got {points.shape}")
     if points.shape[1] == 6:
         points, normals = points[:, :3], points[:, 3:]
+    untrusted.check_size(source, len(points), 0)
     if normals is not None:
         normals = as_floats(normals, f"{source}: normals")
         if normals.shape != points.shape:

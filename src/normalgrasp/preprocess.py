@@ -19,6 +19,7 @@ from .spatial import nearest_neighbours, thinned, voxel_means
 
 
 MIN_OBJECT_HEIGHT = 0.004  # m: below this even a clean sensor's table noise passes for an object
+MAX_PLANE_ITERATIONS = 100_000  # RANSAC's adaptive stop needs ~55k for a plane of 5% of the points at 0.999
 
 
 @dataclass(frozen=True)
@@ -31,7 +32,7 @@ class PreprocessParams:
     object_height : points higher than this above the plane are objects; None derives it from
     the table's own noise (4 robust standard deviations of the inliers' heights, at least 4 mm,
     at most ``plane_distance``), so that low objects keep their lower part on a clean sensor.
-    plane_iterations : RANSAC iterations.
+    plane_iterations : RANSAC iterations, at most :data:`MAX_PLANE_ITERATIONS`.
     plane_min_fraction : the plane must hold at least this fraction of the points.
     outlier_neighbors, outlier_std_ratio : statistical outlier removal (0 neighbours disables it).
     cluster_distance : two points closer than this belong to the same object (DBSCAN eps).
@@ -64,6 +65,9 @@ class PreprocessParams:
             raise _config_error(f"preprocess.plane_min_fraction must be in (0, 1), got {self.plane_min_fraction}")
         if self.plane_iterations < 1 or self.cluster_min_points < 1 or self.outlier_neighbors < 0:
             raise _config_error("preprocess.plane_iterations and cluster_min_points must be >= 1, outlier_neighbors >= 0")
+        if self.plane_iterations > MAX_PLANE_ITERATIONS:
+            raise _config_error(f"preprocess.plane_iterations must be at most {MAX_PLANE_ITERATIONS} (RANSAC holds "
+                                f"~200 bytes per iteration; it stops early once the plane is found), got {self.plane_iterations}")
         if (self.roi_min is None) != (self.roi_max is None):
             raise _config_error("preprocess.roi_min and roi_max must be given together")
         if self.roi_min is not None and not (len(self.roi_min) == len(self.roi_max) == 3):

@@ -11,12 +11,15 @@ hang, a made-up point or a crash inside a C++ reader:
 * NPY and NPZ headers are read here, and an array is refused before it is read when it is larger
   than the limits below, or larger than the file holds.
 
-Limits (one place; raise them here when a bigger cloud is meant): :data:`MAX_POINTS` points or
-pixels, :data:`MAX_BYTES` bytes of array data.
+Limits (one place): :data:`MAX_POINTS` points or pixels, :data:`MAX_BYTES` bytes of array data
+or text. ``detect`` needs about :data:`MEMORY_BASE` + :data:`MEMORY_PER_POINT` bytes a point
+(measured: 0.41 GB for 1 million points, 3.4 GB for 20 million), so the default limit of 25
+million points bounds a run at about 4.3 GB. ``--max-points N`` (:func:`point_limit`) raises it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import struct
 import zlib
 from pathlib import Path
@@ -25,21 +28,47 @@ import numpy as np
 
 from .errors import InputError
 
-MAX_POINTS = 50_000_000  # points (or depth pixels) in one file
+MAX_POINTS = 25_000_000  # points (or depth pixels) in one file
 MAX_BYTES = 2 * 2**30  # bytes of array data in one file
+BYTES_PER_POINT = 86  # with a raised point limit, MAX_BYTES grows by this much a point (a text cloud: ~60-80)
+MEMORY_BASE, MEMORY_PER_POINT = 0.3e9, 160  # bytes: detect's peak memory, measured at 1 and 20 million points
 MAX_HEADER = 64 * 2**10  # bytes of a PLY or PCD header
 MAX_LZF_RATIO = 128  # LZF expands by at most ~90x (a 3-byte token stands for up to 264 bytes)
 
-LIMIT_HINT = "the limits are normalgrasp.untrusted.MAX_POINTS and MAX_BYTES"
+LIMIT_HINT = "raise the limit with --max-points N, or normalgrasp.untrusted.MAX_POINTS"
 
 
-def check_size(path, n_points: int, n_bytes: int) -> None:
+def memory_needed(n_points: int) -> float:
+    """Bytes ``detect`` needs for a cloud of ``n_points`` points, about (see the module's doc)."""
+    return MEMORY_BASE + MEMORY_PER_POINT * n_points
+
+
+def check_size(path, n_points: int, n_bytes: int, what: str = "points") -> None:
     """Refuse, before reading, a file that would hold more than the limits."""
     if n_points > MAX_POINTS:
-        raise InputError(f"input '{path}' holds {n_points} points, more than the limit of {MAX_POINTS} ({LIMIT_HINT})")
+        raise InputError(f"input '{path}' holds {n_points} {what}, more than the limit of {MAX_POINTS}, which bounds "
+                         f"detect's memory at about {memory_needed(MAX_POINTS) / 1e9:.1f} GB ({LIMIT_HINT})")
     if n_bytes > MAX_BYTES:
         raise InputError(f"input '{path}' holds {n_bytes / 2**30:.1f} GiB of data, more than the limit of "
                          f"{MAX_BYTES / 2**30:g} GiB ({LIMIT_HINT})")
+
+
+@contextlib.contextmanager
+def point_limit(n_points: "int | None"):
+    """:data:`MAX_POINTS` set to ``n_points`` (None: unchanged) in this block, and :data:`MAX_BYTES`
+    raised with it (:data:`BYTES_PER_POINT` a point) when that is larger."""
+    global MAX_POINTS, MAX_BYTES
+    if n_points is None:
+        yield
+        return
+    if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 1:
+        raise InputError(f"the point limit must be an integer >= 1, got {n_points!r}")
+    saved = MAX_POINTS, MAX_BYTES
+    MAX_POINTS, MAX_BYTES = n_points, max(MAX_BYTES, n_points * BYTES_PER_POINT)
+    try:
+        yield
+    finally:
+        MAX_POINTS, MAX_BYTES = saved
 
 
 def _text_header(path: Path, data: bytes, last_keyword: bytes, what: str) -> tuple[list[list[str]], int]:
@@ -288,7 +317,7 @@ def check_png_depth(path) -> tuple:
                          f"{bits}-bit colour type {colour}")
     if width == 0 or height == 0:
         raise InputError(f"input '{path}': its PNG header says {width} x {height} pixels")
-    check_size(path, width * height, width * height * 2)
+    check_size(path, width * height, width * height * 2, "pixels")
     at, kinds = 8, []
     while at + 12 <= len(data) and kinds[-1:] != [b"IEND"]:
         length, kind = struct.unpack(">I4s", data[at:at + 8])
