@@ -1,8 +1,15 @@
-"""Long fuzzing campaigns over every loader: malformed PLY, PCD, XYZ, NPY/NPZ, PNG depth and
-camera-pose files, made from small valid ones by header edits, truncation and byte flips.
+"""Long fuzzing campaigns over every loader and ``detect``: malformed PLY, PCD, XYZ, NPY/NPZ, PNG
+depth, camera-pose, gripper and config TOML files, made from small valid ones by header edits,
+truncation and byte flips; generated gripper and config TOML (the real keys, values of any type,
+bytes that are not UTF-8) and camera-pose JSON; ``detect`` on small random clouds.
 
     python benchmarks/fuzz.py --cases 20000            # deterministic (hypothesis derandomized)
     python benchmarks/fuzz.py --cases 5000 --only pcd --seed 3 --show 5
+    python benchmarks/fuzz.py --cases 2000 --only generated-detect
+
+Targets (``--only`` keeps those whose name contains its value): each seed file of
+``tests/fuzzing.py`` by name (mutated), ``generated-toml``, ``generated-pose.json``,
+``generated-detect``; each target gets an equal share of the cases.
 
 Each file is read in a child process (tests/fuzzing.py), so a segmentation fault or a hang is
 counted, not fatal. Prints the cases run, how each ended (ok, the library's own error, another
@@ -23,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import hypothesis  # noqa: E402
 from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 import fuzzing  # noqa: E402
 
@@ -30,7 +38,8 @@ import fuzzing  # noqa: E402
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=1000)
-    parser.add_argument("--only", default=None, help="seed files whose name contains this (e.g. pcd, ply, npz, pose)")
+    parser.add_argument("--only", default=None, help="targets whose name contains this (e.g. pcd, ply, npz, pose, toml, "
+                                                     "generated, detect)")
     parser.add_argument("--seed", type=int, default=None, help="random seed; default: derandomized")
     parser.add_argument("--timeout", type=float, default=20.0, help="seconds before a case counts as a hang")
     parser.add_argument("--show", type=int, default=3, help="example messages per signature")
@@ -38,14 +47,19 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     seeds = fuzzing.seed_files()
-    names = [n for n in seeds if args.only is None or args.only in n]
+    targets = {name: fuzzing.mutants(seeds, [name]) for name in seeds}
+    targets.update({"generated-toml": fuzzing.toml_documents(), "generated-pose.json": fuzzing.pose_json(),
+                    "generated-detect": fuzzing.clouds()})
+    names = [n for n in targets if args.only is None or args.only in n]
+    if not names:
+        parser.error(f"no target name contains {args.only!r} (targets: {', '.join(targets)})")
     reader = fuzzing.Reader(timeout=args.timeout)
     outcomes, failures = collections.Counter(), collections.defaultdict(list)
     start = time.perf_counter()
 
     @settings(max_examples=args.cases, deadline=None, database=None, phases=[Phase.generate],
               derandomize=args.seed is None, suppress_health_check=list(HealthCheck))
-    @given(fuzzing.mutants(seeds, names))
+    @given(st.sampled_from(names).flatmap(targets.get))
     def campaign(case):
         name, data = case
         outcome, detail = reader(name, data)

@@ -1,10 +1,13 @@
 """Malformed input files for the loaders, and a child process to read them in.
 
 Shared by ``tests/test_io_fuzz.py`` (a bounded, deterministic run in CI) and
-``benchmarks/fuzz.py`` (long campaigns). Every case is a small valid file (:func:`seed_files`)
-changed by header edits, truncation and byte flips (:func:`mutants`), read by the loader its
-suffix names (:func:`read`) in a :class:`Reader` child process, so that a segmentation fault or a
-hang is counted, not fatal. A case passes when the loader returns or raises a NormalGraspError.
+``benchmarks/fuzz.py`` (long campaigns). A case is a small valid file (:func:`seed_files`)
+changed by header edits, truncation and byte flips (:func:`mutants`), or a generated one: a
+gripper or config TOML with the real keys and values of any type (:func:`toml_documents`), a
+camera-pose JSON of any shape (:func:`pose_json`), a small random cloud for ``detect``
+(:func:`clouds`). It is read by the loader its name asks for (:func:`read`) in a
+:class:`Reader` child process, so that a segmentation fault or a hang is counted, not fatal. A
+case passes when the loader (or ``detect``) returns or raises a NormalGraspError.
 """
 
 from __future__ import annotations
@@ -88,6 +91,41 @@ def _npz(**arrays) -> bytes:
     return buf.getvalue()
 
 
+GRIPPER_TOML = """# a gripper file as users write them
+name = "mine"
+max_opening = 0.085
+pad_width = 0.02
+pad_height = 0.02
+finger_thickness = 0.008
+finger_depth = 0.02
+finger_length = 0.04
+palm_size = [0.2, 0.05, 0.08]
+"""
+
+CONFIG_TOML = """seed = 3
+
+[preprocess]
+table = true
+plane_iterations = 500
+roi_min = [-1.0, -1.0, -0.5]
+roi_max = [1.0, 1.0, 1.5]
+
+[sampling]
+samples = 200
+widths = [0.03, 0.05]
+
+[collision]
+approach_axis = [0, 0, -1]
+approach_cone = 0.5
+
+[ranking]
+top_k = 5
+per_object = false
+
+[gripper]
+""" + GRIPPER_TOML
+
+
 def seed_files() -> dict:
     """Small valid files, by name (the suffix picks the loader; ``pose`` in the name: a camera pose)."""
     rng = np.random.default_rng(0)
@@ -114,6 +152,8 @@ def seed_files() -> dict:
         "pose.npy": _npy(pose),
         "pose.json": json.dumps({"camera2world": pose.tolist()}).encode(),
         "pose.txt": "".join(" ".join(map(str, r)) + "\n" for r in pose).encode(),
+        "gripper.toml": GRIPPER_TOML.encode(),
+        "config.toml": CONFIG_TOML.encode(),
     }
 
 
@@ -179,12 +219,161 @@ def mutants(draw, seeds: dict, names=None):
     return name, data
 
 
+# --- generated inputs: TOML documents, camera-pose JSON, small clouds for detect ----------------
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return {"nan": "nan", "inf": "inf", "-inf": "-inf"}.get(repr(value), repr(value))
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(map(_toml_value, value)) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    return json.dumps(value) if isinstance(value, str) else str(value)
+
+
+def toml_text(document: dict) -> str:
+    """``document`` (keys to values, a dict value a table) as TOML; strings in JSON's quoting,
+    which TOML's basic strings share."""
+    plain = [f"{json.dumps(k)} = {_toml_value(v)}" for k, v in document.items() if not isinstance(v, dict)]
+    tables = [f"[{json.dumps(k)}]\n" + "".join(f"{json.dumps(a)} = {_toml_value(b)}\n" for a, b in v.items())
+              for k, v in document.items() if isinstance(v, dict)]
+    return "\n".join(plain) + "\n\n" + "\n".join(tables)
+
+
+def _field_names() -> dict:
+    """The config's sections and their keys, and the gripper's keys."""
+    import dataclasses
+
+    from normalgrasp.config import STAGES
+    from normalgrasp.gripper import GripperGeometry
+
+    names = {name: [f.name for f in dataclasses.fields(cls)] for name, cls in STAGES.items()}
+    names["gripper"] = [f.name for f in dataclasses.fields(GripperGeometry)]
+    return names
+
+
+SCALARS = st.one_of(
+    st.integers(-2**63, 2**63 - 1), st.sampled_from([0, 1, -1, 3, 12, 1000, 10**6, 10**9, 2**31, 2**62]),
+    st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, 1e-9, 0.001, 0.02, 0.5, 1.0, 1.5, 1e9, -0.01]),
+    st.booleans(), st.text(max_size=8), st.sampled_from(["camera", "outward", "fps", "voxel", "auto", "none", "symmetry"]))
+TOML_VALUES = st.recursive(SCALARS, lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=3),
+                           max_leaves=6)
+
+
+@st.composite
+def toml_documents(draw):
+    """(name, bytes): a generated gripper or config TOML file, keys mostly the real ones, values of
+    any type; sometimes with bytes that are not UTF-8."""
+    names = _field_names()
+    key = lambda known: st.sampled_from(known) | st.text(min_size=1, max_size=8)  # noqa: E731
+    if draw(st.booleans()):
+        name = "gripper.toml"
+        document = draw(st.dictionaries(key(names["gripper"]), TOML_VALUES, max_size=9))
+    else:
+        name = "config.toml"
+        sections = st.dictionaries(key(sorted(names)), st.just(None), max_size=4)
+        document = {}
+        for section in draw(sections):
+            known = names.get(section, ["x"])
+            document[section] = draw(st.dictionaries(key(known), TOML_VALUES, max_size=5) | TOML_VALUES)
+        if draw(st.booleans()):
+            document["seed"] = draw(TOML_VALUES)
+    data = toml_text(document).encode()
+    if draw(st.integers(0, 9)) == 0:  # bytes that are not UTF-8
+        i = draw(st.integers(0, len(data)))
+        data = data[:i] + draw(st.sampled_from([b"\xff", b"\xe9", b"\xc3(", b"\x80\x80"])) + data[i:]
+    return name, data
+
+
+@st.composite
+def pose_json(draw):
+    """(name, bytes): a camera-pose JSON of any shape: a 4x4 of numbers, strings, nulls, nesting."""
+    entry = st.floats(allow_nan=False) | st.integers(-10**30, 10**30) | TOML_VALUES | st.none()
+    rows = st.lists(st.lists(entry, min_size=draw(st.integers(0, 5)), max_size=5), max_size=5)
+    if draw(st.booleans()):  # a rigid transform, or one spoiled by a little
+        from scipy.spatial.transform import Rotation
+
+        pose = np.eye(4)
+        pose[:3, :3] = Rotation.from_rotvec(draw(st.lists(st.floats(-4, 4), min_size=3, max_size=3))).as_matrix()
+        pose[:3, 3] = draw(st.lists(st.floats(-1e4, 1e4), min_size=3, max_size=3))
+        i, j = draw(st.integers(0, 3)), draw(st.integers(0, 3))
+        pose[i, j] += draw(st.sampled_from([0.0, 0.0, 1e-9, 1e-4, 0.1, 1.0]))
+        value = pose.tolist()
+    else:
+        value = draw(st.one_of(rows, entry, st.lists(rows, max_size=2)))
+    if draw(st.booleans()):
+        value = {draw(st.sampled_from(["camera2world", "pose", ""])): value}
+    return "pose.json", json.dumps(value).encode()
+
+
+SHAPES = ("table and box", "blob", "line", "one point", "uniform")
+
+
+@st.composite
+def clouds(draw):
+    """(name, bytes): an .npz of a small random cloud for :func:`detect_file`: ``points``, maybe
+    ``normals``, and the config overrides and viewpoint as JSON."""
+    import io
+
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n = draw(st.integers(0, 600))
+    shape = draw(st.sampled_from(SHAPES))
+    scale = draw(st.sampled_from([1e-4, 0.05, 0.3, 1.0, 4.0, 1e4]))
+    if shape == "table and box":
+        table = np.column_stack([rng.uniform(-1, 1, (n, 2)), rng.normal(0, 0.002, n)])
+        box = rng.uniform([-0.2, -0.15, 0], [0.2, 0.15, 0.3], (n // 2, 3))
+        points = np.concatenate([table, box]) * scale
+    elif shape == "blob":
+        points = rng.normal(0, scale, (n, 3))
+    elif shape == "line":
+        points = np.outer(rng.uniform(-1, 1, n), rng.normal(size=3)) * scale
+    elif shape == "one point":
+        points = np.tile(rng.normal(size=3), (n, 1)) * scale
+    else:
+        points = rng.uniform(-scale, scale, (n, 3))
+    points = points + draw(st.sampled_from([[0, 0, 0], [0, 0, 0.8], [0, 0, -0.8]])) * np.array([1, 1, scale])
+    bad = draw(st.sampled_from([0.0, 0.0, 0.01, 0.5, 1.0]))
+    points[rng.random(len(points)) < bad] = draw(st.sampled_from([np.nan, np.inf, -np.inf, 1e300]))
+    arrays = {"points": points}
+    normals = draw(st.sampled_from(["none", "none", "random", "zero", "nan", "up"]))
+    if normals != "none":
+        arrays["normals"] = {"random": rng.normal(size=points.shape), "zero": np.zeros(points.shape),
+                             "nan": np.full(points.shape, np.nan), "up": np.tile([0.0, 0, 1], (len(points), 1))}[normals]
+    config = draw(st.sampled_from([{}, {"preprocess": {"table": False}}, {"normals": {"orientation": "outward"}},
+                                   {"sampling": {"samples": 50}}, {"ranking": {"per_object": True, "top_k": 2}},
+                                   {"preprocess": {"table": False}, "normals": {"orientation": "outward"}}]))
+    viewpoint = draw(st.sampled_from([None, [0, 0, 1.0], [0, 0, -1.0], [0.5, 0.5, 0.5]]))
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays, options=json.dumps({"config": config, "viewpoint": viewpoint}))
+    return "detect.npz", buffer.getvalue()
+
+
+def detect_file(path: str):
+    """``detect`` on a cloud written by :func:`clouds` (a file of the fuzzer's own: read with NumPy)."""
+    from normalgrasp import detect
+    from normalgrasp.config import DetectorConfig
+
+    with np.load(path) as data:
+        options = json.loads(str(data["options"]))
+        normals = data["normals"] if "normals" in data else None
+        detect(data["points"], normals, DetectorConfig().replace(**options["config"]), viewpoint_world=options["viewpoint"])
+
+
 def read(path: str):
     """Call the loader that ``path``'s name asks for; 'ok' or the library's error is a pass."""
     from normalgrasp.io import load_camera_pose, load_cloud, read_depth
 
     name = Path(path).name
-    if "pose" in name:
+    if name.startswith("detect"):
+        detect_file(path)
+    elif name.endswith(".toml"):
+        from normalgrasp.config import load_config
+        from normalgrasp.gripper import load_gripper
+
+        (load_gripper if name.startswith("gripper") else load_config)(path)
+    elif "pose" in name:
         load_camera_pose(path)
     elif name.startswith(("depth", "frame")):
         read_depth(path, intrinsics=None if name.startswith("frame") else (50, 50, 4, 3))

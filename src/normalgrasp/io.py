@@ -37,6 +37,7 @@ from .frames import as_floats, check_transform, transform_points, rotate_vectors
 UNITS = {"m": 1.0, "mm": 0.001}
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".pts", ".txt", ".npy", ".npz", ".png")
 MAX_POSE_BYTES = 2**20  # a camera-pose file larger than this is not a 4x4 matrix
+MAX_COORDINATE_M = 1e5  # a point farther than this from the origin is not part of a scene (1e300 overflows)
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,10 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
     if not finite.any():
         raise InputError(f"{source}: every point is NaN or inf")
     points = points[finite] * UNITS[units]
+    far = np.abs(points).max(axis=1) > MAX_COORDINATE_M
+    if far.any():
+        raise InputError(f"{source}: {int(far.sum())} points lie more than {MAX_COORDINATE_M:g} m from the origin "
+                         f"(up to {np.abs(points).max():.3g} m): coordinates are metres (or --units mm)")
     if normals is not None:
         normals = normals[finite]
         normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
@@ -102,7 +107,13 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
     camera2world = np.eye(4) if camera2world is None else check_transform(camera2world, "camera2world").copy()
     camera2world[:3, 3] *= UNITS[units]  # the pose's translation is in the cloud's units
     if viewpoint_world is not None:
-        viewpoint_world = np.asarray(viewpoint_world, float) * UNITS[units]
+        viewpoint_world = as_floats(viewpoint_world, "viewpoint_world") * UNITS[units]
+        if viewpoint_world.shape != (3,):
+            raise InputError(f"viewpoint_world must be three numbers (x, y, z), got shape {viewpoint_world.shape}")
+    for name, position in (("camera2world translation", camera2world[:3, 3]), ("viewpoint_world", viewpoint_world)):
+        if position is not None and not np.abs(position).max() <= MAX_COORDINATE_M:
+            raise InputError(f"{source}: the {name} {np.asarray(position).tolist()} lies more than {MAX_COORDINATE_M:g} m "
+                             f"from the origin (or is not finite): lengths are metres (or --units mm)")
     if not np.allclose(camera2world, np.eye(4)):
         points = transform_points(camera2world, points)
         if normals is not None:

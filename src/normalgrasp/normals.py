@@ -72,13 +72,17 @@ def estimate_normals(points_world: np.ndarray, camera_position_world: np.ndarray
 
 def orient_outward(points_world: np.ndarray, normals: np.ndarray, k: int = 12) -> np.ndarray:
     """Orient the normals of a closed surface consistently (Open3D's tangent-plane propagation),
-    then flip them all if most point towards the centroid rather than away from it."""
+    then flip them all if most point towards the centroid rather than away from it. Points on a
+    line or a circle, which Open3D's Qhull refuses, keep the centroid rule alone."""
     import open3d as o3d
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_world))
     pcd.normals = o3d.utility.Vector3dVector(normals)
     if len(points_world) > k:
-        pcd.orient_normals_consistent_tangent_plane(k)
+        try:
+            pcd.orient_normals_consistent_tangent_plane(k)
+        except RuntimeError:  # "QH6239 Qhull precision error: initial Delaunay input sites are cocircular"
+            pass
     normals = np.asarray(pcd.normals).copy()
     outward = np.einsum("ij,ij->i", points_world - points_world.mean(axis=0), normals)
     if np.sum(outward > 0) < np.sum(outward < 0):
