@@ -95,3 +95,41 @@ def test_plane_iterations_and_the_fusion_voxel_are_bounded(tmp_path):
     proc = run("detect", depth, "--intrinsics", 50, 50, 32, 24, "--config", config, "-o", out)
     check_fails(proc, out, "plane_iterations must be at most")
     assert proc.returncode == ConfigError.exit_code
+
+
+@pytest.mark.parametrize("stage,values,words", [
+    ("normals", {"max_nn": 10**7}, "normals.max_nn must be in [3, 100]"),
+    ("sampling", {"samples": 10**9}, "sampling.samples must be at most 100000"),
+    ("sampling", {"max_samples": 10**6}, "sampling.max_samples must be at most 100000"),
+    ("sampling", {"rotations": 360}, "20000 samples x 360 rotations x 10 widths"),
+    ("sampling", {"samples": 100_000, "widths": [0.01 * k for k in range(1, 31)]}, "more than 30000000"),
+])
+def test_parameters_that_set_the_candidates_memory_are_bounded(stage, values, words):
+    from normalgrasp.config import DetectorConfig
+
+    with pytest.raises(ConfigError) as caught:
+        DetectorConfig().replace(**{stage: values})
+    assert words in str(caught.value)
+
+
+def test_the_default_and_largest_accepted_sampling(tmp_path):
+    from normalgrasp.config import DetectorConfig, load_config
+
+    DetectorConfig().replace(sampling={"samples": 100_000}, normals={"max_nn": 100})
+    DetectorConfig().replace(sampling={"rotations": 120})  # 20000 x 120 x 10 = 24M candidates
+    config = tmp_path / "c.toml"
+    config.write_text("# padding\n" * (2**20 // 10 + 1))
+    with pytest.raises(ConfigError, match="larger than 1024 KiB"):
+        load_config(config)
+
+
+def test_outputs_naming_one_file_are_refused_before_the_work(tmp_path):
+    from normalgrasp import scenes
+
+    points, normals = scenes.box_on_table(spacing=0.003)
+    path = tmp_path / "box.npy"
+    np.save(path, np.concatenate([points - [0.5, 0.0, 0.6], normals], axis=1))
+    out = tmp_path / "v.json"
+    proc = run("detect", path, "-o", out, "--html", tmp_path / "." / "v.json")
+    check_fails(proc, out, "name one file")
+    assert proc.returncode == InputError.exit_code

@@ -77,7 +77,7 @@ def _add_max_points(p):
 def run_detect(args) -> int:
     from .config import load_config
     from .errors import InputError
-    from .io import check_output, load_camera_pose, load_cloud, output_set, write_graspnet, write_json
+    from .io import check_outputs, load_camera_pose, load_cloud, output_set, write_graspnet, write_json
     from .pipeline import detect
     from .untrusted import point_limit
 
@@ -88,9 +88,7 @@ def run_detect(args) -> int:
     if suffix and suffix != SUFFIXES[args.format]:
         raise InputError(f"output '{output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
                          f"(formats: {', '.join(f'{k} {v}' for k, v in SUFFIXES.items())})")
-    for path in (output, args.html, args.png):
-        if path is not None:
-            check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
+    check_outputs((output, args.html, args.png), (args.input, args.camera_pose, args.config, args.gripper))
     overrides = {}  # only the flags given: the rest stays as --config has it
     ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
     if ranking:
@@ -277,15 +275,24 @@ def _usage(message: str) -> NormalGraspError:
     return ConfigError(message)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error, and the exit code of the flags' own checks (configuration)."""
+
+    def error(self, message):
+        from .errors import ConfigError
+
+        self.exit(ConfigError.exit_code, f"normalgrasp: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    parser = argparse.ArgumentParser(prog="normalgrasp", description="Analytical 6-DOF grasp detection from point clouds.")
+    parser = _Parser(prog="normalgrasp", description="Analytical 6-DOF grasp detection from point clouds.")
     parser.add_argument("--version", action="version", version=f"normalgrasp {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--quiet", action="store_true", help="print nothing but errors")
     common.add_argument("--debug", action="store_true", help="show tracebacks")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: argparse.ArgumentParser(parents=[common], **kw))
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: _Parser(parents=[common], **kw))
     _add_detect(sub)
     _add_demo(sub)
     _add_fuse(sub)

@@ -126,8 +126,14 @@ def checked(cls, values, where: str) -> dict:
     return out
 
 
+MAX_TOML_BYTES = 2**20  # a configuration or gripper file larger than this is refused before it is parsed
+
+
 def read_toml_text(path: Path) -> str:
-    """The text of a TOML file, refused in one line when it is not UTF-8 (as TOML must be)."""
+    """The text of a TOML file, refused in one line when it is larger than MAX_TOML_BYTES or not
+    UTF-8 (as TOML must be)."""
+    if path.stat().st_size > MAX_TOML_BYTES:
+        raise ConfigError(f"{path}: larger than {MAX_TOML_BYTES // 1024} KiB; not a configuration file")
     try:
         return path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:

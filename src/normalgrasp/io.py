@@ -361,6 +361,19 @@ def check_output(path, inputs=()) -> Path:
     return path
 
 
+def check_outputs(paths, inputs=()) -> None:
+    """:func:`check_output` on each of ``paths`` (None entries skipped), and refuse two that name
+    one file (a device or a pipe may take several), before anything is written."""
+    seen = {}
+    for path in paths:
+        if path is None:
+            continue
+        target, direct = destination(path, inputs)
+        if not direct and target in seen:
+            raise InputError(f"outputs '{seen[target]}' and '{path}' name one file; give each output its own path")
+        seen[target] = path
+
+
 def destination(path, inputs=()) -> "tuple[Path, bool]":
     """Where the bytes for the output ``path`` go, checked, and whether they are written there
     directly (True: a character device such as ``/dev/null``, or a pipe) rather than to a
@@ -389,13 +402,13 @@ def destination(path, inputs=()) -> "tuple[Path, bool]":
     if mode is not None and not stat.S_ISREG(mode):
         kind = "a block device" if stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file"
         raise InputError(f"output '{path}' is {kind}; outputs are files, character devices (/dev/null) or pipes")
-    target = Path(os.path.realpath(path)) if path.is_symlink() else path.absolute()
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
     folder = next(p for p in target.parents if p.exists())  # the one that holds, or will hold, the file
     if not folder.is_dir():
         raise InputError(f"cannot write '{path}': '{folder}' is a file, not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError(f"cannot write '{path}': the folder '{folder}' is not writable")
-    return target, False
+    return target.absolute(), False
 
 
 def write_atomic(path, write) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 ORIENTATIONS = ("camera", "outward")
+MAX_NN = 100  # neighbours a point: an (n, max_nn) table of indices and distances is kept
 
 
 @dataclass(frozen=True)
@@ -30,8 +31,9 @@ class NormalParams:
 
         if not self.radius > 0:
             raise ConfigError(f"normals.radius must be > 0 m, got {self.radius}")
-        if self.max_nn < 3:
-            raise ConfigError(f"normals.max_nn must be >= 3, got {self.max_nn}")
+        if not 3 <= self.max_nn <= MAX_NN:
+            raise ConfigError(f"normals.max_nn must be in [3, {MAX_NN}] (each neighbour costs 16 bytes a point), "
+                              f"got {self.max_nn}")
         if self.orientation not in ORIENTATIONS:
             raise ConfigError(f"normals.orientation must be one of {ORIENTATIONS}, got {self.orientation!r}")
 

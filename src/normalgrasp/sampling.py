@@ -19,6 +19,8 @@ from .spatial import build_grid, voxel_index, voxel_means
 
 METHODS = ("auto", "fps", "voxel")
 EXACT_FPS_BUDGET = 3e8  # points x samples above which 'auto' uses the voxel sampler
+MAX_SAMPLES = 100_000  # samples of one run (1.3 GB peak measured at 100k samples, 12M candidates, on 1M points)
+MAX_CANDIDATES = 30_000_000  # samples x rotations x widths: about 75 bytes each, 2.2 GB at this limit
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,15 @@ class SamplingParams:
             raise ConfigError(f"sampling.rotations must be in [1, 360], got {self.rotations}")
         if self.widths is not None and (len(self.widths) == 0 or min(self.widths) <= 0):
             raise ConfigError("sampling.widths must be a non-empty list of positive openings in metres")
+        for name in ("samples", "max_samples"):
+            if (getattr(self, name) or 0) > MAX_SAMPLES:
+                raise ConfigError(f"sampling.{name} must be at most {MAX_SAMPLES} (each sample costs about 9 kB), "
+                                  f"got {getattr(self, name)}")
+        candidates = (self.samples or self.max_samples) * self.rotations * (len(self.widths) if self.widths else 10)
+        if candidates > MAX_CANDIDATES:
+            raise ConfigError(f"sampling: {self.samples or self.max_samples} samples x {self.rotations} rotations x "
+                              f"{len(self.widths) if self.widths else 10} widths can make {candidates} candidates, more "
+                              f"than {MAX_CANDIDATES} (about 75 bytes each); lower samples, max_samples, rotations or widths")
 
     def resolved_widths(self, max_opening: float) -> np.ndarray:
         if self.widths is not None:

@@ -16,12 +16,10 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Write the views of ``args.grasps``; user errors raise :class:`~normalgrasp.errors.InputError`."""
-    from ..io import check_output, load_camera_pose, load_cloud, output_set
+    from ..io import check_outputs, load_camera_pose, load_cloud, output_set
     from . import scene_from_dict, load_grasps_json, write_html, write_png
 
-    for output in (args.output, args.png):
-        if output is not None:
-            check_output(output, (args.grasps, args.cloud, args.camera_pose))
+    check_outputs((args.output, args.png), (args.grasps, args.cloud, args.camera_pose))
     data = load_grasps_json(args.grasps)
     cloud = None
     if args.cloud is not None:
