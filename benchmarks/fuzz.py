@@ -9,7 +9,7 @@ bytes that are not UTF-8) and camera-pose JSON; ``detect`` on small random cloud
 
 Targets (``--only`` keeps those whose name contains its value): each seed file of
 ``tests/fuzzing.py`` by name (mutated), ``generated-toml``, ``generated-pose.json``,
-``generated-detect``; each target gets an equal share of the cases.
+``generated-detect``; each target gets an equal share of the cases (a campaign of its own).
 
 Each file is read in a child process (tests/fuzzing.py), so a segmentation fault or a hang is
 counted, not fatal. Prints the cases run, how each ended (ok, the library's own error, another
@@ -30,7 +30,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import hypothesis  # noqa: E402
 from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
 
 import fuzzing  # noqa: E402
 
@@ -54,33 +53,39 @@ def main(argv=None) -> int:
     if not names:
         parser.error(f"no target name contains {args.only!r} (targets: {', '.join(targets)})")
     reader = fuzzing.Reader(timeout=args.timeout)
-    outcomes, failures = collections.Counter(), collections.defaultdict(list)
+    outcomes, failures, by_target = collections.Counter(), collections.defaultdict(list), collections.Counter()
     start = time.perf_counter()
 
-    @settings(max_examples=args.cases, deadline=None, database=None, phases=[Phase.generate],
-              derandomize=args.seed is None, suppress_health_check=list(HealthCheck))
-    @given(st.sampled_from(names).flatmap(targets.get))
-    def campaign(case):
-        name, data = case
-        outcome, detail = reader(name, data)
-        outcomes[outcome] += 1
-        if outcome in ("crash", "hang", "death"):
-            key = f"{outcome}: {detail.split(': ')[0]}" if outcome == "crash" else f"{outcome} ({name}): {detail}"
-            failures[key].append(f"{name}: {detail}")
-            if args.keep is not None:
-                args.keep.mkdir(parents=True, exist_ok=True)
-                (args.keep / f"{sum(outcomes.values()):06d}_{name}").write_bytes(data)
-        if sum(outcomes.values()) % 1000 == 0:
-            print(f"  {sum(outcomes.values())} cases, {time.perf_counter() - start:.0f} s", file=sys.stderr)
+    def campaign(target: str, cases: int):
+        @settings(max_examples=cases, deadline=None, database=None, phases=[Phase.generate],
+                  derandomize=args.seed is None, suppress_health_check=list(HealthCheck))
+        @given(targets[target])
+        def run(case):
+            name, data = case
+            outcome, detail = reader(name, data)
+            outcomes[outcome] += 1
+            by_target[target] += 1
+            if outcome in ("crash", "hang", "death"):
+                key = f"{outcome}: {detail.split(': ')[0]}" if outcome == "crash" else f"{outcome} ({name}): {detail}"
+                failures[key].append(f"{target}: {detail}")
+                if args.keep is not None:
+                    args.keep.mkdir(parents=True, exist_ok=True)
+                    (args.keep / f"{sum(outcomes.values()):06d}_{name}").write_bytes(data)
+            if sum(outcomes.values()) % 1000 == 0:
+                print(f"  {sum(outcomes.values())} cases, {time.perf_counter() - start:.0f} s", file=sys.stderr)
 
-    if args.seed is not None:
-        campaign = hypothesis.seed(args.seed)(campaign)
+        if args.seed is not None:
+            run = hypothesis.seed(args.seed)(run)
+        run()
+
     try:
-        campaign()
+        for i, target in enumerate(names):  # an equal share each (one draw over the targets favours the first)
+            campaign(target, args.cases // len(names) + (i < args.cases % len(names)))
     finally:
         reader.close()
     total = sum(outcomes.values())
-    print(f"cases run: {total} in {time.perf_counter() - start:.0f} s ({', '.join(names)})")
+    print(f"cases run: {total} in {time.perf_counter() - start:.0f} s; by target: "
+          + ", ".join(f"{n} {by_target[n]}" for n in names))
     print("outcomes: " + ", ".join(f"{k} {outcomes[k]}" for k in ("ok", "error", "crash", "death", "hang")))
     print(f"distinct failure signatures: {len(failures)}; process deaths: {outcomes['death']}; hangs: {outcomes['hang']}")
     for key, examples in sorted(failures.items(), key=lambda kv: -len(kv[1])):
