@@ -149,6 +149,10 @@ def test_a_failing_output_leaves_the_outputs_written_before_it(tmp_path):
             write_atomic(kept, lambda f: f.write(b"new\n"))
             write_atomic(tmp_path / "v.png", fails)
     assert kept.read_bytes() == b"earlier\n" and sorted(p.name for p in tmp_path.iterdir()) == ["g.json"]
+    with pytest.raises(RuntimeError):  # the folders made for a set that is not written are removed
+        with output_set():
+            write_atomic(tmp_path / "new" / "views" / "v.png", fails)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.json"]
     with output_set():
         write_atomic(kept, lambda f: f.write(b"new\n"))
         assert kept.read_bytes() == b"earlier\n"  # renamed when the set ends

@@ -67,11 +67,12 @@ def _add_detect(sub):
 
 
 def _add_max_points(p):
-    from .untrusted import MAX_POINTS, memory_needed
+    from .untrusted import MAX_POINTS, MEMORY_BASE, MEMORY_PER_POINT, memory_needed
 
     p.add_argument("--max-points", type=int, default=None, metavar="N",
                    help=f"refuse inputs of more than N points or depth pixels (default {MAX_POINTS:,}; detect needs "
-                        f"about 0.3 GB + 160 bytes a point: {memory_needed(MAX_POINTS) / 1e9:.1f} GB at the default)")
+                        f"about {MEMORY_BASE / 1e9:g} GB + {MEMORY_PER_POINT} bytes a point: "
+                        f"{memory_needed(MAX_POINTS) / 1e9:.1f} GB at the default)")
 
 
 def run_detect(args) -> int:
@@ -211,11 +212,11 @@ def run_fuse(args) -> int:
     from .untrusted import point_limit
 
     check_output(args.output, args.frames + args.poses)
-    _import_open3d()
     if len(args.poses) != len(args.frames):
         raise _usage(f"--poses needs one pose per frame: {len(args.frames)} frames, {len(args.poses)} poses")
     if not VOXEL_RANGE[0] <= args.voxel <= VOXEL_RANGE[1]:  # before the frames are read
         raise _usage(f"--voxel must be in [{VOXEL_RANGE[0]}, {VOXEL_RANGE[1]}] m, got {args.voxel}")
+    _import_open3d()
     frames = []
     with point_limit(_max_points(args)):
         for depth_path, pose_path in zip(args.frames, args.poses):

@@ -459,6 +459,7 @@ class _Pending:
     def __init__(self):
         self.files = []  # (temporary path, target path)
         self.streams = []  # (path, bytes)
+        self.folders = []  # folders made for the outputs, removed again if the set is not written
 
     def add(self, path, write) -> None:
         target, direct = destination(path)
@@ -470,7 +471,9 @@ class _Pending:
             self.streams.append((target, buffer.getvalue()))
             return
         try:
+            missing = [f for f in (target.parent, *target.parent.parents) if not f.exists()]
             target.parent.mkdir(parents=True, exist_ok=True)
+            self.folders += missing
             with signals_deferred():  # the temporary file is known before a signal can end the run
                 fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
                 self.files.append((tmp, target))
@@ -498,6 +501,7 @@ class _Pending:
                 except OSError as exc:
                     raise InputError(f"cannot write '{target}' ({exc.strerror})") from None
                 self.files.pop(0)
+        self.folders.clear()
 
     def discard(self) -> None:
         with signals_deferred():
@@ -506,8 +510,14 @@ class _Pending:
                     os.unlink(tmp)
                 except FileNotFoundError:
                     pass
+            for folder in self.folders:  # deepest first
+                try:
+                    folder.rmdir()
+                except OSError:  # not empty: something else was put there meanwhile
+                    pass
             self.files.clear()
             self.streams.clear()
+            self.folders.clear()
 
 
 @contextlib.contextmanager
