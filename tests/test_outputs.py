@@ -300,3 +300,27 @@ def test_sockets_block_devices_and_others_links_are_refused(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
     if ROOT:
         assert (tmp_path / "victim").read_bytes() == b"keep\n"
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX")
+def test_a_forked_worker_keeps_the_default_action_of_a_signal():
+    # the sim's trials run in forked workers: a SIGTERM ends one as before, without a traceback
+    code = textwrap.dedent("""
+        import os, signal, time
+        from normalgrasp.errors import interrupt_handler
+        signal.signal(signal.SIGTERM, interrupt_handler())
+        pid = os.fork()
+        if pid == 0:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+            os._exit(0)
+        _, status = os.waitpid(pid, 0)
+        print(os.WIFSIGNALED(status) and os.WTERMSIG(status))
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+        except KeyboardInterrupt as exc:
+            print(type(exc).__name__, exc.signum)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout.split() == ["15", "Interrupted", "15"] and proc.stderr == "", proc

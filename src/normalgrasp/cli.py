@@ -312,13 +312,14 @@ def main(argv=None) -> int:
     import signal
     import threading
 
-    from .errors import SIGNALLED, Interrupted, check_interrupted, raise_interrupted
+    from .errors import SIGNALLED, Interrupted, check_interrupted, interrupt_handler
 
     args = None
     main_thread = threading.current_thread() is threading.main_thread()  # where Python runs signal handlers
     SIGNALLED.clear()
     signals = (signal.SIGINT, signal.SIGTERM)
-    previous = {s: signal.signal(s, raise_interrupted) for s in signals} if main_thread else {}
+    handler = interrupt_handler()
+    previous = {s: signal.signal(s, handler) for s in signals} if main_thread else {}
     unraisable = sys.unraisablehook
     sys.unraisablehook = lambda u: None if isinstance(u.exc_value, Interrupted) else unraisable(u)  # noted anyway
     try:

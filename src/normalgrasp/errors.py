@@ -52,8 +52,8 @@ def require(module: str, extra: str):
 
 
 class Interrupted(KeyboardInterrupt):
-    """SIGINT (Ctrl-C) or SIGTERM while the command line runs: raised by :func:`raise_interrupted`,
-    the handler ``normalgrasp.cli.main`` installs, so that both end a run as Ctrl-C does (its
+    """SIGINT (Ctrl-C) or SIGTERM while the command line runs: raised by the handler
+    ``normalgrasp.cli.main`` installs (:func:`interrupt_handler`), so that both end a run as Ctrl-C does (its
     temporary files removed, earlier outputs kept) with exit code 128 + the signal's number.
 
     A subclass, not KeyboardInterrupt itself: CPython kills itself with SIGINT at exit when a
@@ -65,12 +65,27 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
-SIGNALLED = []  # the signals raise_interrupted has seen in this process
+SIGNALLED = []  # the signals the handler of interrupt_handler has seen in this process
 
 
-def raise_interrupted(signum, frame):
-    SIGNALLED.append(signum)
-    raise Interrupted(signum)
+def interrupt_handler():
+    """The SIGINT and SIGTERM handler of this process: note the signal, raise :class:`Interrupted`.
+    In a process forked after it was made (the sim's trial workers) a signal keeps its default
+    action instead, as before: the worker ends, and its parent reports it."""
+    import os
+    import signal
+
+    pid = os.getpid()
+
+    def handler(signum, frame):
+        if os.getpid() != pid:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        SIGNALLED.append(signum)
+        raise Interrupted(signum)
+
+    return handler
 
 
 def check_interrupted() -> None:
