@@ -1,7 +1,8 @@
 """Fuzzing every loader with malformed files (header edits, truncation, byte flips) and generated
 ones (gripper and config TOML, camera-pose JSON), and ``detect`` on small random clouds, in a
 child process: anything but the library's own error, a process death or a hang fails. Bounded and
-deterministic for CI (about 20 s of CPU); ``benchmarks/fuzz.py`` runs long campaigns."""
+deterministic for CI (20 s measured on a loaded 2-core machine); ``benchmarks/fuzz.py`` runs long
+campaigns."""
 
 import numpy as np
 import pytest
