@@ -48,7 +48,7 @@ def test_a_cloud_over_the_point_limit_is_refused_naming_the_option(tmp_path, mon
 
 
 def test_the_limit_states_the_memory_it_bounds():
-    # measured (benchmarks: /usr/bin/time -v normalgrasp detect): 0.41 GB at 1 million points, 3.4 GB at 20 million
+    # measured (benchmarks/peak_memory.py): 0.42 GB at 1 million points, 3.5 GB at 20 million
     assert 0.38e9 < untrusted.memory_needed(10**6) < 0.5e9 and 3.3e9 < untrusted.memory_needed(20 * 10**6) < 3.7e9
     with pytest.raises(InputError, match=r"about 4\.3 GB"):
         untrusted.check_size("x.npy", untrusted.MAX_POINTS + 1, 0)
@@ -82,7 +82,7 @@ def test_plane_iterations_and_the_fusion_voxel_are_bounded(tmp_path):
     for voxel in (1e-9, 0.0, -0.002, float("nan"), 1.0):
         with pytest.raises(ConfigError, match="voxel must be in"):
             fuse([], voxel=voxel)
-    assert 48 * MAX_RESOLUTION**3 < 3.2e9  # Open3D's TSDF volume: ~48 bytes a voxel (6.5 GB measured at 512^3)
+    assert 49 * MAX_RESOLUTION**3 < 3.2e9  # Open3D's TSDF volume: ~49 bytes a voxel (6.6 GB measured at 512^3)
     depth, pose, fused = tmp_path / "d.npy", tmp_path / "p.txt", tmp_path / "f.ply"
     np.save(depth, np.full((48, 64), 0.8))
     np.savetxt(pose, np.eye(4))

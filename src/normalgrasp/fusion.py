@@ -25,7 +25,7 @@ class Frame:
     camera2world: np.ndarray
 
 
-MAX_RESOLUTION = 400  # voxels a side: Open3D's volume takes ~48 bytes a voxel, 3.1 GB at 400^3 (6.5 GB at 512^3)
+MAX_RESOLUTION = 400  # voxels a side: Open3D's volume takes ~49 bytes a voxel: 3.2 GB at 400^3 (6.6 GB at 512^3)
 VOXEL_RANGE = (0.0005, 0.1)  # m, the voxel sizes accepted
 
 

@@ -13,7 +13,7 @@ hang, a made-up point or a crash inside a C++ reader:
 
 Limits (one place): :data:`MAX_POINTS` points or pixels, :data:`MAX_BYTES` bytes of array data
 or text. ``detect`` needs about :data:`MEMORY_BASE` + :data:`MEMORY_PER_POINT` bytes a point
-(measured: 0.41 GB for 1 million points, 3.4 GB for 20 million), so the default limit of 25
+(measured: 0.42 GB for 1 million points, 3.5 GB for 20 million), so the default limit of 25
 million points bounds a run at about 4.3 GB. ``--max-points N`` (:func:`point_limit`) raises it.
 """
 
