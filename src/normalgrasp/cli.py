@@ -1,7 +1,8 @@
 """The command line: ``normalgrasp detect | demo | fuse | view | sim | serve | warmup``.
 
 Every error a user can cause ends in one line on stderr and a non-zero exit code
-(``--debug`` shows the traceback); outputs are written atomically or not at all.
+(``--debug`` shows the traceback); a run's outputs are written together or not at all
+(:func:`normalgrasp.io.output_set`), also when Ctrl-C (exit 130) or SIGTERM (exit 143) ends it.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 from .errors import NormalGraspError
 
 EXIT_NO_GRASP = 5
+EXIT_SIGNAL = 128  # + the signal's number, as a shell reports it: 130 for SIGINT (Ctrl-C), 143 for SIGTERM
 SUFFIXES = {"json": (".json",), "graspnet": (".npy",), "moveit": (".yaml", ".yml", ".json")}  # what each --format writes
 
 
@@ -69,14 +71,25 @@ def _add_detect(sub):
     p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
     p.add_argument("--png", default=None, help="also write a still image of the result")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of a table")
+    _add_max_points(p)
     p.set_defaults(run=run_detect)
+
+
+def _add_max_points(p):
+    from .untrusted import MAX_POINTS, MEMORY_BASE, MEMORY_PER_POINT, memory_needed
+
+    p.add_argument("--max-points", type=int, default=None, metavar="N",
+                   help=f"refuse inputs of more than N points or depth pixels (default {MAX_POINTS:,}; detect needs "
+                        f"about {MEMORY_BASE / 1e9:g} GB + {MEMORY_PER_POINT} bytes a point: "
+                        f"{memory_needed(MAX_POINTS) / 1e9:.1f} GB at the default)")
 
 
 def run_detect(args) -> int:
     from .config import load_config
     from .errors import InputError
-    from .io import check_output, json_text, load_camera_pose, write_graspnet, write_json
+    from .io import check_outputs, json_text, load_camera_pose, output_set, write_graspnet, write_json
     from .pipeline import detect
+    from .untrusted import point_limit
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
@@ -92,9 +105,7 @@ def run_detect(args) -> int:
         raise _usage(f"--index must be >= 0, got {args.index}")
     if args.frame_id is not None and args.format != "moveit":
         raise _usage(f"--frame-id names the frame of --format moveit's poses; --format {args.format} has none")
-    for path in (output, args.html, args.png):
-        if path is not None:
-            check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
+    check_outputs((output, args.html, args.png), (args.input, args.camera_pose, args.config, args.gripper))
     overrides = {}  # only the flags given: the rest stays as --config has it
     ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
     if ranking:
@@ -111,28 +122,31 @@ def run_detect(args) -> int:
     if args.complete:
         overrides["normals"] = {"orientation": "outward"}
     config = load_config(args.config, gripper=args.gripper, seed=args.seed, **overrides)
+    _import_open3d()
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
     t0 = time.perf_counter()
-    cloud, frame_id = _load_input(args, camera2world)
+    with point_limit(_max_points(args)):
+        cloud, frame_id = _load_input(args, camera2world)
     load_seconds = time.perf_counter() - t0
     result = detect(cloud, config=config, progress=progress)
     result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
     progress.close()
     for warning in result.warnings:  # even with --quiet: wrong input never passes silently
         print(f"normalgrasp: warning: {warning}", file=sys.stderr)
-    if args.format == "graspnet":
-        write_graspnet(result, output)
-    elif args.format == "moveit":
-        from .moveit import write_moveit
+    with output_set():  # the grasps file and the views: all of them or none
+        if args.format == "graspnet":
+            write_graspnet(result, output)
+        elif args.format == "moveit":
+            from .moveit import write_moveit
 
-        write_moveit(result, output, args.frame_id or (frame_id if camera2world is None else None) or "world")
-    else:
-        write_json(result, output)
-    if args.html or args.png:
-        from .viz import render
+            write_moveit(result, output, args.frame_id or (frame_id if camera2world is None else None) or "world")
+        else:
+            write_json(result, output)
+        if args.html or args.png:
+            from .viz import render
 
-        render(result, cloud, html=args.html, png=args.png)
+            render(result, cloud, html=args.html, png=args.png)
     if args.json:
         print(json_text(result), end="")
     elif not args.quiet:
@@ -162,6 +176,16 @@ def _load_input(args, camera2world):
     cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics,
                        viewpoint_world=args.viewpoint)
     return cloud, None
+
+
+def _import_open3d() -> None:
+    """Import Open3D with Ctrl-C and SIGTERM held back (about a second): its module init turns an
+    exception raised in it into "ImportError: initialization failed" and, at exit, prints a page
+    of its allocations; a signal then takes effect once the import is done."""
+    from .io import signals_deferred
+
+    with signals_deferred():
+        import open3d  # noqa: F401
 
 
 def _add_demo(sub):
@@ -212,24 +236,28 @@ def _add_fuse(sub):
                    help="pinhole intrinsics in pixels (unless the frame files carry them)")
     p.add_argument("--voxel", type=float, default=0.002, help="TSDF voxel size, m (default 0.002)")
     p.add_argument("-o", "--output", default="fused.ply", help="output PLY (default fused.ply)")
+    _add_max_points(p)
     p.set_defaults(run=run_fuse)
 
 
 def run_fuse(args) -> int:
     import numpy as np
 
-    from .fusion import Frame, fuse
+    from .fusion import VOXEL_RANGE, Frame, fuse
     from .io import check_output, load_camera_pose, read_depth, write_atomic
+    from .untrusted import point_limit
 
     check_output(args.output, args.frames + args.poses)
     if len(args.poses) != len(args.frames):
         raise _usage(f"--poses needs one pose per frame: {len(args.frames)} frames, {len(args.poses)} poses")
-    if not args.voxel > 0:
-        raise _usage(f"--voxel must be > 0 m, got {args.voxel}")
+    if not VOXEL_RANGE[0] <= args.voxel <= VOXEL_RANGE[1]:  # before the frames are read
+        raise _usage(f"--voxel must be in [{VOXEL_RANGE[0]}, {VOXEL_RANGE[1]}] m, got {args.voxel}")
+    _import_open3d()
     frames = []
-    for depth_path, pose_path in zip(args.frames, args.poses):
-        depth, intrinsics = read_depth(depth_path, args.intrinsics)
-        frames.append(Frame(depth, intrinsics, load_camera_pose(pose_path)))
+    with point_limit(_max_points(args)):
+        for depth_path, pose_path in zip(args.frames, args.poses):
+            depth, intrinsics = read_depth(depth_path, args.intrinsics)
+            frames.append(Frame(depth, intrinsics, load_camera_pose(pose_path)))
     points, normals = fuse(frames, voxel=args.voxel)
 
     def write(f):
@@ -288,21 +316,36 @@ def _plugin_failed(name: str, extra: str, error: ImportError) -> int:
     raise MissingExtraError(f"'normalgrasp {name}' needs the optional package '{package}': pip install 'normalgrasp[{extra}]'")
 
 
+def _max_points(args) -> "int | None":
+    if args.max_points is not None and args.max_points < 1:
+        raise _usage(f"--max-points must be >= 1, got {args.max_points}")
+    return args.max_points
+
+
 def _usage(message: str) -> NormalGraspError:
     from .errors import ConfigError
 
     return ConfigError(message)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error, and the exit code of the flags' own checks (configuration)."""
+
+    def error(self, message):
+        from .errors import ConfigError
+
+        self.exit(ConfigError.exit_code, f"normalgrasp: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    parser = argparse.ArgumentParser(prog="normalgrasp", description="Analytical 6-DOF grasp detection from point clouds.")
+    parser = _Parser(prog="normalgrasp", description="Analytical 6-DOF grasp detection from point clouds.")
     parser.add_argument("--version", action="version", version=f"normalgrasp {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--quiet", action="store_true", help="print nothing but errors and warnings")
     common.add_argument("--debug", action="store_true", help="show tracebacks")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: argparse.ArgumentParser(parents=[common], **kw))
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: _Parser(parents=[common], **kw))
     _add_detect(sub)
     _add_demo(sub)
     _add_fuse(sub)
@@ -314,20 +357,44 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the command line on ``argv`` (default ``sys.argv[1:]``) and return its exit code.
+
+    SIGINT and SIGTERM raise :class:`~normalgrasp.errors.Interrupted` while it runs. As the
+    program (``argv`` None: the console script, ``python -m normalgrasp``) it ignores them once it
+    returns, as the run is over and the process only exits; called with ``argv``, it puts back
+    the handlers it found."""
+    import signal
+    import threading
+
+    from .errors import SIGNALLED, Interrupted, check_interrupted, interrupt_handler
+
+    args = None
+    main_thread = threading.current_thread() is threading.main_thread()  # where Python runs signal handlers
+    SIGNALLED.clear()
+    signals = (signal.SIGINT, signal.SIGTERM)
+    handler = interrupt_handler()
+    previous = {s: signal.signal(s, handler) for s in signals} if main_thread else {}
+    unraisable = sys.unraisablehook
+    sys.unraisablehook = lambda u: None if isinstance(u.exc_value, Interrupted) else unraisable(u)  # noted anyway
     try:
-        return int(args.run(args) or 0)
-    except NormalGraspError as exc:
-        if getattr(args, "debug", False):
+        args = build_parser().parse_args(argv)
+        code = int(args.run(args) or 0)
+        check_interrupted()
+        return code
+    except BaseException as exc:
+        if SIGNALLED and not isinstance(exc, SystemExit):  # also what a library made of the interrupt (an ImportError)
+            signum = SIGNALLED[0]
+            verb = "terminated" if signum == signal.SIGTERM else "interrupted"
+            print(f"normalgrasp: {verb} ({signal.Signals(signum).name})", file=sys.stderr)
+            return EXIT_SIGNAL + signum
+        if isinstance(exc, KeyboardInterrupt):  # SIGINT under a handler that is not ours
+            print("normalgrasp: interrupted (SIGINT)", file=sys.stderr)
+            return EXIT_SIGNAL + signal.SIGINT
+        if not isinstance(exc, (NormalGraspError, OSError, MemoryError)) or getattr(args, "debug", False):
             raise
         print(f"normalgrasp: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("normalgrasp: interrupted", file=sys.stderr)
-        return 130
-    except (OSError, MemoryError) as exc:
-        if getattr(args, "debug", False):
-            raise
-        print(f"normalgrasp: error: {exc}", file=sys.stderr)
-        return 1
+        return exc.exit_code if isinstance(exc, NormalGraspError) else 1
+    finally:
+        sys.unraisablehook = unraisable
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_IGN if argv is None else signal.SIG_DFL if handler is None else handler)

@@ -58,3 +58,47 @@ def require(module: str, extra: str):
             f"pip install 'normalgrasp[{extra}]'"
         )
     return found
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT (Ctrl-C) or SIGTERM while the command line runs: raised by the handler
+    ``normalgrasp.cli.main`` installs (:func:`interrupt_handler`), so that both end a run as Ctrl-C does (its
+    temporary files removed, earlier outputs kept) with exit code 128 + the signal's number.
+
+    A subclass, not KeyboardInterrupt itself: CPython kills itself with SIGINT at exit when a
+    KeyboardInterrupt ever left code run by ``PyRun_String`` (as a C extension's import may
+    run), even one caught later, and would replace the exit code and its message."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+SIGNALLED = []  # the signals the handler of interrupt_handler has seen in this process
+
+
+def interrupt_handler():
+    """The SIGINT and SIGTERM handler of this process: note the signal, raise :class:`Interrupted`.
+    In a process forked after it was made (the sim's trial workers) a signal keeps its default
+    action instead, as before: the worker ends, and its parent reports it."""
+    import os
+    import signal
+
+    pid = os.getpid()
+
+    def handler(signum, frame):
+        if os.getpid() != pid:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        SIGNALLED.append(signum)
+        raise Interrupted(signum)
+
+    return handler
+
+
+def check_interrupted() -> None:
+    """Raise :class:`Interrupted` again when a signal came whose exception a library swallowed
+    (a ctypes callback, as llvmlite's, prints an exception raised in it and drops it)."""
+    if SIGNALLED:
+        raise Interrupted(SIGNALLED[0])

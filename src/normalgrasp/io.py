@@ -9,27 +9,35 @@ parses PCD and PLY itself) before a reader trusts it, and refuses a file larger 
 (``MAX_POINTS``, ``MAX_BYTES``), so a malformed file ends in one InputError line.
 
 Writers are atomic: they write a temporary file beside the target and rename it, so a
-failed run never leaves a partly written output.
+failed run never leaves a partly written output; the outputs of one run are renamed together
+(:func:`output_set`), so an interrupted run leaves all of the earlier ones.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import os
 import pickle
+import signal
+import stat
 import tempfile
+import threading
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
 
 from . import untrusted
-from .errors import InputError
+from .errors import InputError, check_interrupted
 from .frames import as_floats, check_transform, transform_points, rotate_vectors
 
 UNITS = {"m": 1.0, "mm": 0.001}
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".pts", ".txt", ".npy", ".npz", ".png")
 MAX_POSE_BYTES = 2**20  # a camera-pose file larger than this is not a 4x4 matrix
+MAX_COORDINATE_M = 1e5  # a point farther than this from the origin is not part of a scene (1e300 overflows)
 
 
 @dataclass(frozen=True)
@@ -70,6 +78,7 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
         raise InputError(f"{source}: points must have shape (n, 3) or (n, 6), got {points.shape}")
     if points.shape[1] == 6:
         points, normals = points[:, :3], points[:, 3:]
+    untrusted.check_size(source, len(points), 0)
     if normals is not None:
         normals = as_floats(normals, f"{source}: normals")
         if normals.shape != points.shape:
@@ -86,6 +95,10 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
     if not finite.any():
         raise InputError(f"{source}: every point is NaN or inf")
     points = points[finite] * UNITS[units]
+    far = np.abs(points).max(axis=1) > MAX_COORDINATE_M
+    if far.any():
+        raise InputError(f"{source}: {int(far.sum())} points lie more than {MAX_COORDINATE_M:g} m from the origin "
+                         f"(up to {np.abs(points).max():.3g} m): coordinates are metres (or --units mm)")
     if normals is not None:
         normals = normals[finite]
         normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
@@ -98,6 +111,10 @@ def make_cloud(points, normals=None, colors=None, camera2world=None, units: str 
         if viewpoint_world.shape != (3,) or not np.all(np.isfinite(viewpoint_world)):
             raise InputError(f"the viewpoint must be three finite numbers (x, y, z), got {viewpoint_world.tolist()}")
         viewpoint_world = viewpoint_world * UNITS[units]
+    for name, position in (("camera2world translation", camera2world[:3, 3]), ("viewpoint_world", viewpoint_world)):
+        if position is not None and not np.abs(position).max() <= MAX_COORDINATE_M:
+            raise InputError(f"{source}: the {name} {np.asarray(position).tolist()} lies more than {MAX_COORDINATE_M:g} m "
+                             f"from the origin (or is not finite): lengths are metres (or --units mm)")
     if not np.allclose(camera2world, np.eye(4)):
         points = transform_points(camera2world, points)
         if normals is not None:
@@ -319,39 +336,217 @@ def _read_numpy(path: Path, intrinsics):
 
 def check_output(path, inputs=()) -> Path:
     """``path`` as a Path, or an InputError naming it, before anything is written, when it is one
-    of the files ``inputs``, a directory, or in a folder that cannot be written."""
+    of the files ``inputs``, a directory, in a folder that cannot be written, a block device or a
+    socket, or a symbolic link owned by another user (see :func:`destination`)."""
+    path = Path(path)
+    destination(path, inputs)
+    return path
+
+
+def check_outputs(paths, inputs=()) -> None:
+    """:func:`check_output` on each of ``paths`` (None entries skipped), and refuse two that name
+    one file (a device or a pipe may take several), before anything is written."""
+    seen = {}
+    for path in paths:
+        if path is None:
+            continue
+        target, direct = destination(path, inputs)
+        if not direct and target in seen:
+            raise InputError(f"outputs '{seen[target]}' and '{path}' name one file; give each output its own path")
+        seen[target] = path
+
+
+def destination(path, inputs=()) -> "tuple[Path, bool]":
+    """Where the bytes for the output ``path`` go, checked, and whether they are written there
+    directly (True: a character device such as ``/dev/null``, or a pipe) rather than to a
+    temporary file renamed into place (False: a regular file, or a new one).
+
+    A symbolic link is followed: its target is replaced, the link kept. A link owned by another
+    user (root excepted) is refused, so that a link planted in a shared folder cannot turn an
+    output into an overwrite of the planter's choice."""
     path = Path(path)
     if any(Path(i).is_file() and path.resolve() == Path(i).resolve() for i in inputs if i is not None):
         raise InputError(f"output '{path}' is an input file: it would be overwritten; give another output path")
-    if path.is_dir():
+    if path.is_symlink() and hasattr(os, "geteuid") and path.lstat().st_uid not in (0, os.geteuid()):
+        raise InputError(f"output '{path}' is a symbolic link owned by another user: not followed; give another path")
+    try:
+        mode = path.stat().st_mode
+    except (FileNotFoundError, NotADirectoryError):  # new, a link to a file not yet written, or under a file
+        mode = None
+    except OSError as exc:
+        raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
+    if mode is not None and (stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)):
+        if not os.access(path, os.W_OK):
+            raise InputError(f"cannot write '{path}': it is not writable")
+        return path.absolute(), True
+    if mode is not None and stat.S_ISDIR(mode):
         raise InputError(f"output '{path}' is a directory; give a file name")
-    folder = next(p for p in path.absolute().parents if p.exists())  # the one that holds, or will hold, path
+    if mode is not None and not stat.S_ISREG(mode):
+        kind = "a block device" if stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file"
+        raise InputError(f"output '{path}' is {kind}; outputs are files, character devices (/dev/null) or pipes")
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    folder = next(p for p in target.parents if p.exists())  # the one that holds, or will hold, the file
     if not folder.is_dir():
         raise InputError(f"cannot write '{path}': '{folder}' is a file, not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError(f"cannot write '{path}': the folder '{folder}' is not writable")
-    return path
+    return target.absolute(), False
 
 
 def write_atomic(path, write) -> None:
-    """Call ``write(file)`` on a temporary file beside ``path`` and rename it into place."""
-    path = check_output(path)
+    """Call ``write(file)`` on a temporary file beside ``path`` and rename it into place.
+
+    Inside :func:`output_set` the rename waits for the end of the set."""
+    pending = _PENDING.get()
+    if pending is None:
+        with output_set():
+            write_atomic(path, write)
+        return
+    pending.add(path, write)
+
+
+_PENDING = contextvars.ContextVar("normalgrasp_pending_outputs", default=None)
+
+
+@contextlib.contextmanager
+def output_set():
+    """The outputs written in this block (by :func:`write_atomic`, :func:`write_json`, the viewers)
+    form a set: all of them are written, or none.
+
+    Each is written to a temporary file beside its target; when the block ends they are renamed
+    into place one after the other, with SIGINT and SIGTERM held back until the last rename (and
+    each target folder locked against other runs' sets). An exception or a signal before then
+    removes the temporary files and leaves every earlier output as it was. An output that is a
+    character device or a pipe (``/dev/null``, ``/dev/stdout``, a FIFO) is never renamed onto:
+    its bytes are kept in memory and written to it when the block ends, before the renames.
+    """
+    pending = _Pending()
+    token = _PENDING.set(pending)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    except OSError as exc:
-        raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
-    try:
+        yield
+        _PENDING.reset(token)
+        token = None
+        check_interrupted()  # a signal whose exception a library swallowed still stops the set
+        pending.commit()
+    finally:
+        if token is not None:
+            _PENDING.reset(token)
+        pending.discard()
+
+
+class _Pending:
+    """The temporary files of an :func:`output_set`, with the targets they will replace, and the
+    bytes for the devices and pipes it writes directly."""
+
+    def __init__(self):
+        self.files = []  # (temporary path, target path)
+        self.streams = []  # (path, bytes)
+        self.folders = []  # folders made for the outputs, removed again if the set is not written
+
+    def add(self, path, write) -> None:
+        target, direct = destination(path)
+        if not direct and target in [t for _, t in self.files]:  # a device or a pipe may take several
+            raise InputError(f"output '{path}' is named twice; give each output its own path")
+        if direct:  # a device or a pipe cannot be renamed onto: its bytes wait for the commit
+            buffer = BytesIO()
+            write(buffer)
+            self.streams.append((target, buffer.getvalue()))
+            return
+        try:
+            missing = [f for f in (target.parent, *target.parent.parents) if not f.exists()]
+            target.parent.mkdir(parents=True, exist_ok=True)
+            self.folders += missing
+            with signals_deferred():  # the temporary file is known before a signal can end the run
+                fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+                self.files.append((tmp, target))
+        except OSError as exc:
+            raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
         with os.fdopen(fd, "wb") as f:
             write(f)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+
+    def commit(self) -> None:
+        for path, data in self.streams:  # first, as they may block (a pipe waits for its reader)
+            try:
+                with open(path, "wb") as f:
+                    f.write(data)
+            except OSError as exc:
+                raise InputError(f"cannot write '{path}' ({exc.strerror})") from None
+        self.streams.clear()
+        with signals_deferred(), _folders_locked({target.parent for _, target in self.files}):
+            while self.files:
+                tmp, target = self.files[0]
+                try:
+                    os.replace(tmp, target)
+                except OSError as exc:
+                    raise InputError(f"cannot write '{target}' ({exc.strerror})") from None
+                self.files.pop(0)
+        self.folders.clear()
+
+    def discard(self) -> None:
+        with signals_deferred():
+            for tmp, _ in self.files:
+                try:
+                    os.unlink(tmp)
+                except FileNotFoundError:
+                    pass
+            for folder in self.folders:  # deepest first
+                try:
+                    folder.rmdir()
+                except OSError:  # not empty: something else was put there meanwhile
+                    pass
+            self.files.clear()
+            self.streams.clear()
+            self.folders.clear()
+
+
+@contextlib.contextmanager
+def signals_deferred():
+    """SIGINT and SIGTERM held back in this block and raised again when it ends.
+
+    Python runs signal handlers in the main thread only, so the handlers are swapped for ones
+    that note the signal (a thread's signal mask would not do: another thread, numba's or
+    Open3D's, takes the signal and Python still raises in the main thread). In another thread
+    the block is plain: signals do not interrupt it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught, previous = [], {}
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous[signum] = signal.signal(signum, lambda signum, frame: caught.append(signum))
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+        if caught:
+            signal.raise_signal(caught[0])
+
+
+@contextlib.contextmanager
+def _folders_locked(folders):
+    """An exclusive ``flock`` on each folder (in sorted order, so two sets cannot deadlock): two
+    runs renaming outputs into the same folder take turns, so neither ends with a mix of both."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: each rename is still atomic
+        yield
+        return
+    fds = []
+    try:
+        for folder in sorted(str(f) for f in folders):
+            try:
+                fd = os.open(folder, os.O_RDONLY)
+            except OSError:  # a folder we may write but not read: no lock, each rename still atomic
+                continue
+            fds.append(fd)
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        for fd in fds:
+            os.close(fd)  # closing releases the lock
 
 
 def json_text(result) -> str:

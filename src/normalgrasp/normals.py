@@ -16,6 +16,7 @@ import numpy as np
 
 ORIENTATIONS = ("camera", "outward")
 INWARD_SHARE = 0.75  # input normals point into the objects when more than this share of theirs do
+MAX_NN = 100  # neighbours a point: an (n, max_nn) table of indices and distances is kept
 
 
 @dataclass(frozen=True)
@@ -33,8 +34,9 @@ class NormalParams:
 
         if not self.radius > 0:
             raise ConfigError(f"normals.radius must be > 0 m, got {self.radius}")
-        if self.max_nn < 3:
-            raise ConfigError(f"normals.max_nn must be >= 3, got {self.max_nn}")
+        if not 3 <= self.max_nn <= MAX_NN:
+            raise ConfigError(f"normals.max_nn must be in [3, {MAX_NN}] (each neighbour costs 16 bytes a point), "
+                              f"got {self.max_nn}")
         if self.orientation not in ORIENTATIONS:
             raise ConfigError(f"normals.orientation must be one of {ORIENTATIONS}, got {self.orientation!r}")
 
@@ -75,13 +77,17 @@ def estimate_normals(points_world: np.ndarray, camera_position_world: np.ndarray
 
 def orient_outward(points_world: np.ndarray, normals: np.ndarray, k: int = 12) -> np.ndarray:
     """Orient the normals of a closed surface consistently (Open3D's tangent-plane propagation),
-    then flip them all if most point towards the centroid rather than away from it."""
+    then flip them all if most point towards the centroid rather than away from it. Points on a
+    line or a circle, which Open3D's Qhull refuses, keep the centroid rule alone."""
     import open3d as o3d
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_world))
     pcd.normals = o3d.utility.Vector3dVector(normals)
     if len(points_world) > k:
-        pcd.orient_normals_consistent_tangent_plane(k)
+        try:
+            pcd.orient_normals_consistent_tangent_plane(k)
+        except RuntimeError:  # "QH6239 Qhull precision error: initial Delaunay input sites are cocircular"
+            pass
     normals = np.asarray(pcd.normals).copy()
     outward = np.einsum("ij,ij->i", points_world - points_world.mean(axis=0), normals)
     if np.sum(outward > 0) < np.sum(outward < 0):
