@@ -308,7 +308,7 @@ def pose_json(draw):
     return "pose.json", json.dumps(value).encode()
 
 
-SHAPES = ("table and box", "blob", "line", "one point", "uniform")
+SHAPES = ("camera view", "table and box", "blob", "line", "one point", "uniform")
 
 
 @st.composite
@@ -321,7 +321,12 @@ def clouds(draw):
     n = draw(st.integers(0, 600))
     shape = draw(st.sampled_from(SHAPES))
     scale = draw(st.sampled_from([1e-4, 0.05, 0.3, 1.0, 4.0, 1e4]))
-    if shape == "table and box":
+    if shape == "camera view":  # a table 0.8 m in front of a camera at the origin, a box on it: a view detect accepts
+        table = np.column_stack([rng.uniform(-0.3, 0.3, (n, 2)), 0.8 + rng.normal(0, 0.001, n)])
+        box = rng.uniform([-0.03, -0.04, 0.7], [0.03, 0.04, 0.8], (n // 2, 3))
+        points = np.concatenate([table, box])
+        scale = 1.0
+    elif shape == "table and box":
         table = np.column_stack([rng.uniform(-1, 1, (n, 2)), rng.normal(0, 0.002, n)])
         box = rng.uniform([-0.2, -0.15, 0], [0.2, 0.15, 0.3], (n // 2, 3))
         points = np.concatenate([table, box]) * scale
@@ -333,8 +338,9 @@ def clouds(draw):
         points = np.tile(rng.normal(size=3), (n, 1)) * scale
     else:
         points = rng.uniform(-scale, scale, (n, 3))
-    points = points + draw(st.sampled_from([[0, 0, 0], [0, 0, 0.8], [0, 0, -0.8]])) * np.array([1, 1, scale])
-    bad = draw(st.sampled_from([0.0, 0.0, 0.01, 0.5, 1.0]))
+    if shape != "camera view":
+        points = points + draw(st.sampled_from([[0, 0, 0], [0, 0, 0.8], [0, 0, -0.8]])) * np.array([1, 1, scale])
+    bad = 0.0 if shape == "camera view" else draw(st.sampled_from([0.0, 0.0, 0.01, 0.5, 1.0]))
     points[rng.random(len(points)) < bad] = draw(st.sampled_from([np.nan, np.inf, -np.inf, 1e300]))
     arrays = {"points": points}
     normals = draw(st.sampled_from(["none", "none", "random", "zero", "nan", "up"]))
@@ -344,7 +350,7 @@ def clouds(draw):
     config = draw(st.sampled_from([{}, {"preprocess": {"table": False}}, {"normals": {"orientation": "outward"}},
                                    {"sampling": {"samples": 50}}, {"ranking": {"per_object": True, "top_k": 2}},
                                    {"preprocess": {"table": False}, "normals": {"orientation": "outward"}}]))
-    viewpoint = draw(st.sampled_from([None, [0, 0, 1.0], [0, 0, -1.0], [0.5, 0.5, 0.5]]))
+    viewpoint = None if shape == "camera view" else draw(st.sampled_from([None, [0, 0, 1.0], [0, 0, -1.0], [0.5, 0.5, 0.5]]))
     buffer = io.BytesIO()
     np.savez(buffer, **arrays, options=json.dumps({"config": config, "viewpoint": viewpoint}))
     return "detect.npz", buffer.getvalue()
