@@ -1,4 +1,4 @@
-"""The command line: ``normalgrasp detect | view | sim``.
+"""The command line: ``normalgrasp detect | demo | fuse | batch | view | sim``.
 
 Every error a user can cause ends in one line on stderr and a non-zero exit code
 (``--debug`` shows the traceback); outputs are written atomically or not at all.
@@ -41,6 +41,16 @@ def _add_detect(sub):
                        description="Detect ranked parallel-jaw grasps on INPUT and write them to a file.")
     p.add_argument("input", help="cloud file: .ply .pcd .xyz .txt .npy .npz, or a depth .png/.npy with --intrinsics")
     p.add_argument("-o", "--output", default=None, help="output file (default: grasps.json, grasps.npy with --format graspnet)")
+    add_detector_arguments(p)
+    p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
+    p.add_argument("--png", default=None, help="also write a still image of the result")
+    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of a table")
+    p.set_defaults(run=run_detect)
+
+
+def add_detector_arguments(p) -> None:
+    """The options of ``detect`` that say how to read an input and what to detect: shared by
+    ``detect`` and ``batch`` (see :func:`detector_config`)."""
     p.add_argument("--format", choices=("json", "graspnet"), default="json",
                    help="json (normalgrasp schema) or graspnet (GraspNet-1Billion GraspGroup .npy)")
     p.add_argument("--gripper", default=None, help="preset (thesis, short, franka, robotiq-2f85) or a TOML file; default thesis")
@@ -57,29 +67,16 @@ def _add_detect(sub):
     p.add_argument("--per-object", action="store_true", help="keep --top grasps for each object on the table")
     p.add_argument("--no-table", action="store_true", help="the cloud has no supporting plane (object-only cloud)")
     p.add_argument("--complete", action="store_true", help="the cloud is complete (fused): orient normals outward")
-    p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
-    p.add_argument("--png", default=None, help="also write a still image of the result")
-    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of a table")
-    p.set_defaults(run=run_detect)
 
 
-def run_detect(args) -> int:
+def detector_config(args):
+    """The :class:`DetectorConfig` of the options of :func:`add_detector_arguments`: ``--config``
+    with the flags given on top of it (the flags not given leave the file's values)."""
     from .config import load_config
-    from .errors import InputError
-    from .io import check_output, load_camera_pose, load_cloud, write_graspnet, write_json
-    from .pipeline import detect
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
-    output = args.output or f"grasps{SUFFIXES[args.format]}"
-    suffix = Path(output).suffix.lower()
-    if suffix and suffix != SUFFIXES[args.format]:
-        raise InputError(f"output '{output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
-                         f"(formats: {', '.join(f'{k} {v}' for k, v in SUFFIXES.items())})")
-    for path in (output, args.html, args.png):
-        if path is not None:
-            check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
-    overrides = {}  # only the flags given: the rest stays as --config has it
+    overrides = {}
     ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
     if ranking:
         overrides["ranking"] = ranking
@@ -94,14 +91,27 @@ def run_detect(args) -> int:
         overrides["preprocess"] = {"table": False}
     if args.complete:
         overrides["normals"] = {"orientation": "outward"}
-    config = load_config(args.config, gripper=args.gripper, seed=args.seed, **overrides)
+    return load_config(args.config, gripper=args.gripper, seed=args.seed, **overrides)
+
+
+def run_detect(args) -> int:
+    from .errors import InputError
+    from .io import check_output, load_camera_pose, write_graspnet, write_json
+    from .pipeline import detect_file
+
+    output = args.output or f"grasps{SUFFIXES[args.format]}"
+    suffix = Path(output).suffix.lower()
+    if suffix and suffix != SUFFIXES[args.format]:
+        raise InputError(f"output '{output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
+                         f"(formats: {', '.join(f'{k} {v}' for k, v in SUFFIXES.items())})")
+    for path in (output, args.html, args.png):
+        if path is not None:
+            check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
+    config = detector_config(args)
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
-    t0 = time.perf_counter()
-    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics)
-    load_seconds = time.perf_counter() - t0
-    result = detect(cloud, config=config, progress=progress)
-    result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
+    cloud, result = detect_file(args.input, config, units=args.units, camera2world=camera2world,
+                                intrinsics=args.intrinsics, progress=progress)
     progress.close()
     if args.format == "graspnet":
         write_graspnet(result, output)
@@ -209,6 +219,18 @@ def run_fuse(args) -> int:
     return 0
 
 
+def _add_batch(sub):
+    from . import batch
+
+    p = sub.add_parser("batch", help="label many inputs: a result file each, a summary, resumable",
+                       description="Detect grasps on many inputs (files, folders, globs, .csv manifests) with the "
+                                   "options of 'detect': one result file per input in OUTPUT, a summary table, a "
+                                   "progress bar. A rerun skips the inputs already done. Exit code 0 when every input "
+                                   f"gave a result, {batch.EXIT_FAILED} + n (n at most 100) when n inputs failed.")
+    batch.add_arguments(p)
+    p.set_defaults(run=batch.run)
+
+
 def _add_plugin(sub, name: str, module: str, extra: str, help_text: str):
     """A subcommand whose implementation lives in an optional subpackage with
     ``add_arguments(parser)`` and ``run(args) -> int``."""
@@ -254,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_detect(sub)
     _add_demo(sub)
     _add_fuse(sub)
+    _add_batch(sub)
     _add_plugin(sub, "view", "normalgrasp.viz.cli", "viz", "view grasps.json as an interactive HTML page or a PNG")
     _add_plugin(sub, "sim", "normalgrasp.sim.cli", "sim", "execute grasps in MuJoCo and measure success")
     return parser

@@ -372,11 +372,23 @@ def write_atomic(path, write) -> None:
 
 def write_json(result, path) -> None:
     """Write ``result.to_dict()`` as JSON (schema ``normalgrasp.grasps/1``)."""
-    text = json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n"
-    write_atomic(path, lambda f: f.write(text.encode()))
+    data = result_bytes(result, "json")
+    write_atomic(path, lambda f: f.write(data))
 
 
 def write_graspnet(result, path) -> None:
     """Write a GraspNet-1Billion ``GraspGroup`` array ``(n, 17)`` as .npy."""
-    array = result.to_graspnet()
-    write_atomic(path, lambda f: np.save(f, array))
+    data = result_bytes(result, "graspnet")
+    write_atomic(path, lambda f: f.write(data))
+
+
+def result_bytes(result, fmt: str = "json", timing: bool = True) -> bytes:
+    """The bytes of a result file: ``json`` (``result.to_dict()``; with ``timing=False`` its
+    seconds are null, so the same input and seed give the same bytes) or ``graspnet`` (.npy)."""
+    if fmt == "graspnet":
+        import io
+
+        buffer = io.BytesIO()
+        np.save(buffer, result.to_graspnet())
+        return buffer.getvalue()
+    return (json.dumps(result.to_dict(timing=timing), indent=1, allow_nan=False) + "\n").encode()

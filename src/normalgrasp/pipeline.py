@@ -22,7 +22,7 @@ from .completion import FreeSpace, complete
 from .config import DetectorConfig
 from .contacts import STATUS, candidates_from_contacts, close_at_depths, close_fingers, close_one
 from .errors import InputError
-from .frames import graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
+from .frames import as_floats, graspnet_rotation_from_gripper, quaternion_wxyz_from_matrix
 from .holding import contact_area, gravity_lever
 from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals
@@ -480,6 +480,26 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
                        cloud.source, plane, cloud.camera_position_world, result_rejected,
                        robustness=robust, robust_scores=robust_scores, guessed_contacts=best.completed,
                        friction_cone=cone, contact_areas=areas, gravity_levers=levers)
+
+
+def detect_file(path, config: DetectorConfig | None = None, *, units: str = "m", camera2world=None, intrinsics=None,
+                viewpoint_world=None, progress=None) -> "tuple[Cloud, GraspResult]":
+    """Read a cloud file (:func:`normalgrasp.io.load_cloud`) and :func:`detect` on it; the load
+    stage's seconds include reading the file. ``viewpoint_world (3,)``, in ``units``, overrides
+    the camera position (the ``camera2world`` origin) that single-view normals face."""
+    t0 = time.perf_counter()
+    cloud = load_cloud(path, units=units, camera2world=camera2world, intrinsics=intrinsics)
+    if viewpoint_world is not None:
+        from .io import UNITS
+
+        viewpoint = as_floats(viewpoint_world, "viewpoint")
+        if viewpoint.shape != (3,) or not np.all(np.isfinite(viewpoint)):
+            raise InputError(f"a viewpoint must be 3 finite numbers (x y z), got {np.asarray(viewpoint_world).tolist()}")
+        cloud = dataclasses.replace(cloud, camera_position_world=viewpoint * UNITS[units])
+    load_seconds = time.perf_counter() - t0
+    result = detect(cloud, config=config, progress=progress)
+    result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
+    return cloud, result
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
