@@ -22,3 +22,14 @@ def random_rigid(rng) -> np.ndarray:
     T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix()
     T[:3, 3] = rng.uniform(-1, 1, 3)
     return T
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """A real local Ray cluster of 2 CPUs for a test module (skipped when the ray extra is missing)."""
+    ray = pytest.importorskip("ray", reason="the ray extra is not installed: pip install 'normalgrasp[ray]'")
+    import logging
+
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False)
+    yield ray
+    ray.shutdown()

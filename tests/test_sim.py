@@ -195,6 +195,22 @@ def test_benchmark_is_deterministic_in_its_placements(tmp_path):
     assert a["trials"][0]["success"] == b["trials"][0]["success"]
 
 
+def test_ray_engine_runs_the_same_trials_as_the_forked_processes(ray_cluster, tmp_path):
+    from normalgrasp.sim.benchmark import run_benchmark
+
+    objects = write_box_objects(tmp_path / "objects")
+    runs = {engine: run_benchmark(objects, 1, "partial", 3, tmp_path / engine, workers=2, engine=engine)
+            for engine in ("local", "ray")}
+
+    def untimed(record):
+        return {k: v for k, v in record.items() if k not in ("seconds", "planning_seconds")}
+
+    assert any(r["attempts"] for r in runs["local"]["trials"]), "no grasp executed: nothing compared"
+    assert [untimed(r) for r in runs["ray"]["trials"]] == [untimed(r) for r in runs["local"]["trials"]]
+    assert runs["ray"]["summary"]["successes"] == runs["local"]["summary"]["successes"]
+    assert (runs["local"]["meta"]["engine"], runs["ray"]["meta"]["engine"]) == ("local", "ray")
+
+
 def test_missing_objects_dir_is_a_clear_error(tmp_path):
     from normalgrasp.sim.benchmark import run_benchmark
 

@@ -31,6 +31,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -308,6 +309,7 @@ def run_batch(jobs, out_dir, settings: Settings, *, engine: str = "local", worke
     out = _output_folder(out_dir, jobs)
     t0 = time.perf_counter()
     with _Lock(out):
+        remove_temporaries(out)
         journal = {} if redo else read_journal(out / JOURNAL)
         rows, todo = {}, []
         for job in jobs:
@@ -383,6 +385,17 @@ class _Lock:
     def __exit__(self, *exc):
         if self.file is not None:
             self.file.close()
+
+
+TEMPORARY = re.compile(r"^\..+\.(json|npy|parquet|jsonl)\.[a-z0-9_]{8}$")  # write_atomic's, of a killed run
+
+
+def remove_temporaries(out: Path) -> None:
+    """Remove the temporary files that a run killed while writing a file left in ``out``."""
+    for folder, _, files in os.walk(out):
+        for name in files:
+            if TEMPORARY.match(name):
+                os.unlink(os.path.join(folder, name))
 
 
 def read_journal(path: Path) -> dict:

@@ -111,9 +111,9 @@ def _run_one(work, task):
 
 def _local_main(conn, make_worker: bytes, threads) -> None:
     """A local worker: unpickle ``make_worker`` once its threads are limited (unpickling
-    imports numba and NumPy's BLAS) and build the work function; then answer ``(index, task)`` messages with
-    ``(index, value, error)`` until the driver closes the pipe. An ``index`` of None in the
-    answer reports that the worker could not start."""
+    imports numba and NumPy's BLAS) and build the work function, say ``ready`` (or ``failed``
+    and why), then answer each ``(index, task)`` with ``(index, value, error)`` until the
+    driver closes the pipe."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle
@@ -123,8 +123,9 @@ def _local_main(conn, make_worker: bytes, threads) -> None:
         limit_threads(threads)
         work = pickle.loads(make_worker)()
     except Exception as exc:
-        conn.send((None, None, _failure(exc)))
+        conn.send(("failed", _failure(exc)))
         return
+    conn.send(("ready", None))
     while True:
         try:
             index, task = conn.recv()
@@ -138,12 +139,15 @@ def _local_main(conn, make_worker: bytes, threads) -> None:
 
 
 class _Process:
+    """A local worker process and its pipe; ``index`` is the task it holds, ``started`` when it
+    was sent (a task's time starts once the worker is ready, not while it imports)."""
+
     def __init__(self, ctx, make_worker, threads):
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_local_main, args=(child, make_worker, threads), daemon=True)
         self.proc.start()
         child.close()
-        self.index, self.started = None, 0.0
+        self.ready, self.index, self.started = False, None, 0.0
 
     def send(self, index, task) -> None:
         self.index, self.started = index, time.perf_counter()
@@ -170,22 +174,27 @@ def _serve_local(make_worker, tasks, workers, threads, timeout):
     try:
         while pending or any(w.index is not None for w in pool):
             for w in pool:
-                if w.index is None and pending:
+                if w.ready and w.index is None and pending:
                     w.send(*pending.popleft())
-            busy = {w.conn: w for w in pool if w.index is not None}
-            for conn in wait(list(busy), timeout=1.0):
-                w = busy[conn]
+            waiting = {w.conn: w for w in pool if w.index is not None or not w.ready}
+            for conn in wait(list(waiting), timeout=1.0):
+                w = waiting[conn]
                 try:
-                    index, value, error = conn.recv()
+                    message = conn.recv()
                 except (EOFError, OSError):
                     w.proc.join()
+                    if w.index is None:
+                        raise NormalGraspError(f"a worker process ended as it started (exit code {w.proc.exitcode})")
                     yield Done(w.index, None, f"worker died (exit code {w.proc.exitcode})")
                     pool[pool.index(w)] = _Process(ctx, make_worker, threads)
                     continue
-                if index is None:
-                    raise NormalGraspError(f"a worker could not start: {error}")
+                if message[0] == "failed":
+                    raise NormalGraspError(f"a worker could not start: {message[1]}")
+                if message[0] == "ready":
+                    w.ready = True
+                    continue
                 w.index = None
-                yield Done(index, value, error)
+                yield Done(*message)
             for k, w in enumerate(pool):
                 if w.index is not None and timeout is not None and time.perf_counter() - w.started > timeout:
                     index = w.index

@@ -3,7 +3,9 @@
 The detector is imported before the workers fork, so every trial of a run uses the same code.
 Each trial runs in its own forked process (``workers`` at a time), so a crash inside one trial
 (for example a segmentation fault in a compiled kernel) is recorded as that trial's failure,
-reason ``crash``, instead of ending the benchmark. Placements, camera poses and sensor noise
+reason ``crash``, instead of ending the benchmark. With ``engine="ray"`` the trials run on
+``workers`` Ray actors instead (:mod:`normalgrasp.engines`), on this machine or a cluster; a
+crash there ends only its actor, which is replaced, and the trial is recorded the same way. Placements, camera poses and sensor noise
 are drawn from ``SeedSequence([seed, object index, trial index])``: the same seed gives the
 same scenes for every planner and mode.
 
@@ -40,11 +42,13 @@ BANDS = ("green", "light green", "yellow", "orange", "red", "random")
 def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: int = 0, out_dir="results",
                   planner: str = "normalgrasp", workers: int = 2, attempts: int = 1, objects=None,
                   params: SimParams = SimParams(), sensor: SensorParams = SensorParams(),
-                  config: "DetectorConfig | None" = None, progress=None) -> dict:
+                  config: "DetectorConfig | None" = None, progress=None, engine: str = "local",
+                  address: "str | None" = None) -> dict:
     """Run the benchmark and write its outputs; returns the ``results.json`` content.
 
     objects : optional list of object folder names to run (default: all in ``objects_dir``).
     progress : optional callable ``(done, total, record)`` called after each trial.
+    engine, address : where the trials run (:func:`run_trials`).
     """
     if trials < 1:
         raise ConfigError(f"trials must be >= 1, got {trials}")
@@ -74,13 +78,13 @@ def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: in
                 "reason": "crash", "score": None, "band": None, "planner_reason": why, "attempts": []}
 
     t0 = time.perf_counter()
-    records = _run_forked(tasks, work, crashed, workers, progress)
+    records = run_trials(tasks, work, crashed, workers, progress, engine, address)
     seconds = time.perf_counter() - t0
     results = {
         "schema": "normalgrasp.sim/1",
         "meta": {
             "version": __version__, "detector_fingerprint": detector_fingerprint(), "objects_dir": str(objects_dir), "mode": mode, "planner": planner,
-            "trials": trials, "seed": seed, "attempts": attempts, "workers": workers,
+            "trials": trials, "seed": seed, "attempts": attempts, "workers": workers, "engine": engine,
             "seconds": round(seconds, 2),
             "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts)} for o in assets},
             "physics": params.to_dict(), "sensor": _plain(sensor), "detector": config.to_dict(),
@@ -173,6 +177,43 @@ def detector_fingerprint() -> str:
     return h.hexdigest()[:12]
 
 
+def run_trials(tasks, work, crashed, workers: int, progress, engine: str = "local", address: "str | None" = None) -> list:
+    """``work(task)`` for each task, in task order: ``local``, each in a forked child process,
+    ``workers`` at a time; ``ray``, on ``workers`` Ray actors (at ``address``, or a local Ray
+    instance), each given ``work`` once. A task that raises, crashes its process or runs past
+    :data:`TRIAL_TIMEOUT` gets ``crashed(task, why)`` (reason ``timeout`` for the last)."""
+    if engine == "local":
+        if address is not None:
+            raise ConfigError("an address is for the ray engine: add --engine ray")
+        return _run_forked(tasks, work, crashed, workers, progress)
+    from functools import partial
+
+    from ..engines import serve
+
+    results = {}
+    for done in serve(partial(_actor_work, work), tasks, workers, engine=engine, address=address, threads=None,
+                      timeout=TRIAL_TIMEOUT):
+        record = done.value if done.error is None else crashed(tasks[done.index], done.error)
+        if done.timed_out:
+            record["reason"] = "timeout"
+        results[done.index] = record
+        if progress is not None:
+            progress(len(results), len(tasks), record)
+    return [results[k] for k in range(len(tasks))]
+
+
+def _actor_work(work):
+    """``work``, in an actor whose MuJoCo warnings are silenced as in :func:`_child`."""
+    _quiet_mujoco()
+    return work
+
+
+def _quiet_mujoco() -> None:
+    import mujoco
+
+    mujoco.set_mju_user_warning(lambda message: None)  # no MUJOCO_LOG.TXT; Scene.unstable() reads the flags
+
+
 def _run_forked(tasks, work, crashed, workers: int, progress) -> list:
     """Run ``work(task)`` for each task in a forked child, ``workers`` at a time, in task order."""
     ctx = mp.get_context("fork")
@@ -212,9 +253,7 @@ def _run_forked(tasks, work, crashed, workers: int, progress) -> list:
 
 
 def _child(work, task, writer) -> None:
-    import mujoco
-
-    mujoco.set_mju_user_warning(lambda message: None)  # no MUJOCO_LOG.TXT; Scene.unstable() reads the flags
+    _quiet_mujoco()
     try:
         record = work(task)
     except Exception as exc:  # reported in the parent as this trial's failure
@@ -370,4 +409,4 @@ def _plain(obj) -> dict:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(obj).items()}
 
 
-__all__ = ["run_benchmark", "summarise", "report_markdown", "REASONS"]
+__all__ = ["run_benchmark", "run_trials", "summarise", "report_markdown", "REASONS"]

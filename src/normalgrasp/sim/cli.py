@@ -1,7 +1,8 @@
 """``normalgrasp sim``: run the simulated grasp benchmark.
 
     normalgrasp sim --objects DIR --trials 10 --mode partial|complete|multiview --seed N -o results/
-                    [--planner random] [--attempts k] [--workers 2] [--only NAME,...]
+                    [--planner random] [--attempts k] [--workers 2] [--engine local|ray [--address ADDR]]
+                    [--only NAME,...]
                     [--gripper thesis|short|...] [--config thesis|FILE.toml] [--contact-rule strict|tolerant]
                     [--surface collision|render] [--contacts stiff|soft] [--pose-noise MM DEG]
     normalgrasp sim --mode clutter --scenes 10 --seed N -o results_clutter/
@@ -13,7 +14,7 @@ import math
 import sys
 from pathlib import Path
 
-from ..errors import InputError, require
+from ..errors import ConfigError, InputError, require
 from .params import CONTACT_RULES, SimParams
 from .sensor import SURFACES, SensorParams
 
@@ -35,6 +36,10 @@ def add_arguments(parser) -> None:
                         help="normalgrasp (the detector) or random (baseline)")
     parser.add_argument("--attempts", type=int, default=1, help="execute the top k grasps in turn (default 1)")
     parser.add_argument("--workers", type=int, default=2, help="parallel trial processes (default 2)")
+    parser.add_argument("--engine", choices=("local", "ray"), default="local",
+                        help="local: each trial in a forked process on this machine (default); ray: trials on "
+                             "--workers Ray actors, pip install 'normalgrasp[ray]'")
+    parser.add_argument("--address", default=None, help="Ray cluster address (ray engine; default: start a local one)")
     parser.add_argument("--only", default=None, help="comma-separated object folder names to run (default all)")
     parser.add_argument("--gripper", default=None, help="gripper preset or TOML file (default thesis)")
     parser.add_argument("--config", default=None,
@@ -62,6 +67,10 @@ def run(args) -> int:
     from ..config import load_config
     from .benchmark import run_benchmark
 
+    if args.address is not None and args.engine != "ray":
+        raise ConfigError("--address is for the ray engine: add --engine ray")
+    if args.engine == "ray":
+        require("ray", "ray")
     objects = Path(args.objects)
     if not objects.is_dir():
         raise InputError(f"objects directory '{objects}' not found (resolved {objects.resolve()}); pass --objects DIR")
@@ -85,7 +94,7 @@ def run(args) -> int:
         return _clutter(args, objects, only, config, progress)
     results = run_benchmark(objects, args.trials, args.mode, args.seed, args.output, args.planner, args.workers,
                             args.attempts, only, params=_params(args), sensor=SensorParams(surface=args.surface),
-                            config=config, progress=progress)
+                            config=config, progress=progress, engine=args.engine, address=args.address)
     if not quiet:
         s = results["summary"]
         print(f"{s['successes']}/{s['trials']} successful ({100 * s['rate']:.0f}%) in {results['meta']['seconds']:.0f} s "
@@ -102,7 +111,6 @@ def _params(args):
 
 
 def _clutter(args, objects, only, config, progress) -> int:
-    from ..errors import ConfigError
     from .clutter import run_clutter
 
     if args.attempts != 1:
@@ -111,7 +119,7 @@ def _clutter(args, objects, only, config, progress) -> int:
         raise ConfigError("--pose-noise is for the single-object modes, not clutter")
     results = run_clutter(objects, args.scenes, args.seed, args.output, args.planner, args.workers, only,
                           params=_params(args), sensor=SensorParams(surface=args.surface), config=config,
-                          progress=progress)
+                          progress=progress, engine=args.engine, address=args.address)
     if not args.quiet:
         s = results["summary"]
         print(f"{s['cleared']}/{s['objects']} objects cleared ({100 * s['clearance_rate']:.0f}%), "

@@ -39,8 +39,8 @@ from .. import __version__
 from ..config import DetectorConfig
 from ..errors import ConfigError
 from ..frames import transform_points
-from .benchmark import (_plain, _run_forked, _write, cloud_png, contact_rule_sentence, detector_fingerprint, load_assets,
-                        parameter_markdown, run_setup)
+from .benchmark import (_plain, _write, cloud_png, contact_rule_sentence, detector_fingerprint, load_assets,
+                        parameter_markdown, run_setup, run_trials)
 from .params import SimParams
 from .planners import PLANNERS, plan, warm_up
 from .scene import TABLE_HALF, Scene, centre_world, random_placement, seen_surface
@@ -214,12 +214,14 @@ def run_scene(assets: list, seed, planner: str = "normalgrasp", params: SimParam
 
 def run_clutter(objects_dir, scenes: int = 10, seed: int = 0, out_dir="results_clutter", planner: str = "normalgrasp",
                 workers: int = 2, objects=None, params: SimParams = SimParams(), sensor: SensorParams = SensorParams(),
-                clutter: ClutterParams = ClutterParams(), config: DetectorConfig | None = None, progress=None) -> dict:
+                clutter: ClutterParams = ClutterParams(), config: DetectorConfig | None = None, progress=None,
+                engine: str = "local", address: "str | None" = None) -> dict:
     """Run ``scenes`` clutter scenes in worker processes (one scene per process, from
     ``SeedSequence([seed, scene index])``) and write ``results.json`` and ``report.md`` to ``out_dir``.
 
     objects : optional list of object folder names to draw from (default: all in ``objects_dir``).
     progress : optional callable ``(done, total, record)`` called after each scene.
+    engine, address : where the scenes run (:func:`normalgrasp.sim.benchmark.run_trials`).
     """
     if scenes < 1:
         raise ConfigError(f"scenes must be >= 1, got {scenes}")
@@ -240,12 +242,12 @@ def run_clutter(objects_dir, scenes: int = 10, seed: int = 0, out_dir="results_c
                 "attempts": [], "stop": "crash", "error": why}
 
     t0 = time.perf_counter()
-    records = _run_forked(list(range(scenes)), work, crashed, workers, progress)
+    records = run_trials(list(range(scenes)), work, crashed, workers, progress, engine, address)
     results = {
         "schema": "normalgrasp.sim.clutter/1",
         "meta": {
             "version": __version__, "detector_fingerprint": detector_fingerprint(), "objects_dir": str(objects_dir),
-            "mode": "clutter", "planner": planner, "scenes": scenes, "seed": seed, "workers": workers,
+            "mode": "clutter", "planner": planner, "scenes": scenes, "seed": seed, "workers": workers, "engine": engine,
             "seconds": round(time.perf_counter() - t0, 2),
             "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts)} for o in assets},
             "clutter": _plain(clutter), "physics": params.to_dict(), "sensor": _plain(sensor), "detector": config.to_dict(),
