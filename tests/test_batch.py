@@ -198,7 +198,23 @@ def test_a_rerun_redoes_exactly_the_failed_changed_and_tampered_inputs(inputs, l
     third = run_batch(list_jobs([manifest]), out, fewer, workers=2)
     assert (third["done"], third["skipped"]) == (4, 0), "another configuration must redo every input"
     assert all(len(json.loads((out / f"in{k}.json").read_bytes())["grasps"]) == 3 for k in range(4))
+    (out / ".in0.json.ab_c1234").write_bytes(b"{")  # a temporary file of a run killed while writing
+    (out / ".keep").write_bytes(b"")
     assert run_batch(list_jobs([manifest]), out, fewer, workers=2)["done"] == 0
+    assert not (out / ".in0.json.ab_c1234").exists() and (out / ".keep").exists()
+    names[0].write_bytes(b"not a numpy file either")
+    fifth = run_batch(list_jobs([manifest]), out, fewer, workers=2)
+    assert (fifth["done"], fifth["failed"]) == (1, 1)
+    assert not (out / "in0.json").exists(), "the result of the input's former bytes was kept"
+
+
+def test_a_journal_line_cut_short_by_a_kill_is_ignored_and_the_next_line_starts_clean(tmp_path):
+    journal = tmp_path / JOURNAL
+    journal.write_bytes(b'{"name": "a", "key": "1"}\n{"name": "b", "ke')
+    assert list(read_journal(journal)) == ["a"]
+    with open(journal, "ab") as f:
+        f.write(b'{"name": "c"}\n')
+    assert list(read_journal(journal)) == ["a", "c"]
 
 
 def without_input(result) -> dict:
@@ -338,8 +354,11 @@ def test_jobs_are_pickled_small():
     assert len(pickle.dumps(job)) < 600  # what the driver sends per input: a path and options, never the bytes
 
 
-def test_ray_engine_writes_the_same_bytes_as_the_local_engine(ray_cluster, inputs, local_run, tmp_path):
+def test_ray_engine_writes_the_same_bytes_as_the_local_engine(ray_cluster, inputs, local_run, tmp_path, monkeypatch):
+    import normalgrasp.engines
+
     _, jobs = inputs
+    monkeypatch.setattr(normalgrasp.engines, "_serve_local", None)  # it runs on Ray or not at all
     counts = run_batch(jobs, tmp_path, SETTINGS, engine="ray", workers=2)
     assert counts["failed"] == 0 and counts["done"] == len(jobs)
     assert ray_cluster.is_initialized()  # the cluster it was given, not one of its own

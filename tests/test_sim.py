@@ -195,12 +195,13 @@ def test_benchmark_is_deterministic_in_its_placements(tmp_path):
     assert a["trials"][0]["success"] == b["trials"][0]["success"]
 
 
-def test_ray_engine_runs_the_same_trials_as_the_forked_processes(ray_cluster, tmp_path):
-    from normalgrasp.sim.benchmark import run_benchmark
+def test_ray_engine_runs_the_same_trials_as_the_forked_processes(ray_cluster, tmp_path, monkeypatch):
+    from normalgrasp.sim import benchmark
 
     objects = write_box_objects(tmp_path / "objects")
-    runs = {engine: run_benchmark(objects, 1, "partial", 3, tmp_path / engine, workers=2, engine=engine)
-            for engine in ("local", "ray")}
+    runs = {"local": benchmark.run_benchmark(objects, 1, "partial", 3, tmp_path / "local", workers=2)}
+    monkeypatch.setattr(benchmark, "_run_forked", None)  # the trials run on Ray or not at all
+    runs["ray"] = benchmark.run_benchmark(objects, 1, "partial", 3, tmp_path / "ray", workers=2, engine="ray")
 
     def untimed(record):
         return {k: v for k, v in record.items() if k not in ("seconds", "planning_seconds")}
