@@ -11,8 +11,8 @@ byte with the first run's. The kill test starts the same batch, SIGKILLs its pro
 ``--kill-at`` inputs are in the journal, reruns it, and counts the results redone (on disk at
 the kill but not yet journaled, so run again) and lost (journaled at the kill but run again or
 missing at the end). It also measures the driver's own cost per input (writing a result file and
-its fsynced journal line; hashing an input to check it on a rerun) and the bytes that travel per
-input. The machine's load average is printed before and after: on a shared machine every
+its journal line; hashing an input to check it on a rerun) and the bytes that travel per
+input, and Ray's round trip per input without the detector. The machine's load average is printed before and after: on a shared machine every
 figure moves with it.
 """
 
@@ -101,7 +101,7 @@ def kill_test(manifest: Path, out: Path, engine: str, workers: int, kill_at: int
 
 
 def driver_costs(out: Path, real: Path, repeat: int = 200) -> dict:
-    """Per input, what the driver does itself: the result write + fsynced journal line, and the
+    """Per input, what the driver does itself: the result write + the journal line, and the
     SHA-256 of an input (a rerun checks every input it skips)."""
     from normalgrasp.batch import Job, file_sha256
     from normalgrasp.io import write_atomic
@@ -116,7 +116,6 @@ def driver_costs(out: Path, real: Path, repeat: int = 200) -> dict:
             write_atomic(scratch / f"{k}.json", lambda f: f.write(data))
             log.write(b'{"name": "x"}\n')
             log.flush()
-            os.fsync(log.fileno())
     write_s = (time.perf_counter() - t0) / repeat
     inputs = [real / c for c in CAPTURES]
     t0 = time.perf_counter()
@@ -130,6 +129,38 @@ def driver_costs(out: Path, real: Path, repeat: int = 200) -> dict:
             "input_mb_mean": round(hashed / len(inputs) / 1e6, 2),
             "result_kb_mean": round(statistics.mean(sizes) / 1e3, 1), "result_kb_max": round(max(sizes) / 1e3, 1),
             "job_pickle_bytes": len(pickle.dumps(job))}
+
+
+def ray_round_trip(calls: int = 300, result_bytes: int = 60_000) -> dict:
+    """The driver's time per input on Ray without the detector: one actor call that sends a
+    job-sized argument and returns a result-sized reply, ``calls`` times, one at a time and two
+    actors at a time (as the batch keeps one call in flight per actor)."""
+    import logging
+
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False)
+    try:
+        @ray.remote(num_cpus=1)
+        class Echo:
+            def run(self, job):
+                return b"x" * result_bytes
+
+        actors = [Echo.remote() for _ in range(2)]
+        ray.get([a.run.remote("warm") for a in actors])
+        job = "r00/6dof_graspnet/cheezit.npy" * 7
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            ray.get(actors[0].run.remote(job))
+        serial = (time.perf_counter() - t0) / calls
+        t0 = time.perf_counter()
+        for _ in range(calls // 2):
+            ray.get([a.run.remote(job) for a in actors])
+        paired = (time.perf_counter() - t0) / (2 * (calls // 2))
+    finally:
+        ray.shutdown()
+    return {"call_ms": round(1000 * serial, 2), "call_ms_two_actors": round(1000 * paired, 2),
+            "reply_bytes": result_bytes}
 
 
 def main(argv=None) -> int:
@@ -167,10 +198,14 @@ def main(argv=None) -> int:
                   f"{run['failed']} failed; same bytes as run 1: {run['same_bytes_as_first_run']}) "
                   f"[load {load()}]")
         report["costs"] = driver_costs(tmp / "run0", real)
-        print(f"driver per input: result write + fsynced journal line {report['costs']['write_and_journal_ms']} ms; "
+        print(f"driver per input: result write + journal line {report['costs']['write_and_journal_ms']} ms; "
               f"input hash {report['costs']['hash_mb_per_s']} MB/s; input {report['costs']['input_mb_mean']} MB, "
               f"result {report['costs']['result_kb_mean']} kB (max {report['costs']['result_kb_max']}), "
               f"job sent to a worker {report['costs']['job_pickle_bytes']} B")
+        if any(spec.startswith("ray:") for spec in args.runs):
+            report["ray_round_trip"] = rt = ray_round_trip()
+            print(f"ray round trip per input (job out, a {rt['reply_bytes'] // 1000} kB result back): {rt['call_ms']} ms "
+                  f"one at a time, {rt['call_ms_two_actors']} ms per call with two actors")
         if not args.no_kill:
             engine, workers = args.kill_engine.split(":")
             kill = kill_test(manifest, tmp / "kill", engine, int(workers), args.kill_at or items // 2, items)

@@ -10,11 +10,13 @@ graspnet``), where ``name`` is the input's path relative to the common folder of
 (``6dof_graspnet/mustard.npy``) or a manifest row's ``id``.
 
 The driver is the only writer in ``OUT``. As each input finishes it writes the result file
-atomically, then appends a line to ``OUT/journal.jsonl`` (flushed to disk): the input's SHA-256,
-the key of its configuration and the result file's SHA-256. A rerun skips every input whose
-journal line matches its current input content, configuration and result file, and runs the
-others (failed, missing, changed); killing the driver at any moment loses only the inputs in
-flight, at most one per worker. An input that fails gets a journal line and a summary row with
+atomically, then appends a line to ``OUT/journal.jsonl``: the input's SHA-256, the key of its
+configuration and the result file's SHA-256. A rerun skips every input whose journal line
+matches its current input content, configuration and result file, and runs the others (failed,
+missing, changed); killing the driver at any moment loses only the inputs in flight, at most one
+per worker. Nothing is fsynced: a killed process loses nothing it has written, and after a
+power cut a journal line or result file that did not reach the disk only means that input is
+run again (a result is trusted only when its bytes match its journal line). An input that fails gets a journal line and a summary row with
 its one-line error; the batch goes on. ``OUT/summary.parquet`` (``summary.jsonl`` without
 pyarrow) has one row per input, in input order, rewritten at the end of every run.
 
@@ -330,8 +332,7 @@ def run_batch(jobs, out_dir, settings: Settings, *, engine: str = "local", worke
                     record = item.value if item.error is None else {"error": item.error}
                     row = _finish(out, job, key, record, settings)
                     log.write((json.dumps(row) + "\n").encode())
-                    log.flush()
-                    os.fsync(log.fileno())
+                    log.flush()  # in the OS's hands: a killed driver loses nothing written (see the module docstring)
                     rows[job.name] = row
                     failed += row["error"] is not None
                     if progress is not None:
