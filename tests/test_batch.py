@@ -273,9 +273,10 @@ def test_a_second_batch_on_the_same_folder_is_refused(tmp_path):
 
 def test_summary_is_parquet_with_pyarrow_and_jsonl_without(tmp_path, monkeypatch):
     rows = [{"name": "a", "input": "/a.npy", "result": "a.json", "grasps": 3, "best_score": 0.5, "reason": None,
-             "seconds": 1.5, "error": None, "input_sha256": "00", "key": "11"},
+             "seconds": 1.5, "cpu_seconds": 1.4, "error": None, "input_sha256": "00", "key": "11"},
             {"name": "b", "input": "/b.npy", "result": None, "grasps": None, "best_score": None, "reason": None,
-             "seconds": 0.1, "error": "input '/b.npy' is truncated", "input_sha256": None, "key": "11"}]
+             "seconds": 0.1, "cpu_seconds": None, "error": "input '/b.npy' is truncated", "input_sha256": None,
+             "key": "11"}]
     pytest.importorskip("pyarrow", reason="pyarrow (the ray extra) is not installed")
     assert write_summary(rows, tmp_path).name == "summary.parquet"
     assert read_summary(tmp_path) == rows

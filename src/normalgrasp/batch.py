@@ -60,8 +60,8 @@ SUMMARY = "summary"
 EXIT_FAILED = 100  # exit code 100 + n (n at most 100) when n inputs failed
 HASH_CHUNK = 2**20
 SUMMARY_COLUMNS = (("name", "string"), ("input", "string"), ("result", "string"), ("grasps", "int64"),
-                   ("best_score", "float64"), ("reason", "string"), ("seconds", "float64"), ("error", "string"),
-                   ("input_sha256", "string"), ("key", "string"))
+                   ("best_score", "float64"), ("reason", "string"), ("seconds", "float64"), ("cpu_seconds", "float64"),
+                   ("error", "string"), ("input_sha256", "string"), ("key", "string"))
 
 
 @dataclass(frozen=True)
@@ -277,7 +277,7 @@ class Labeller:
         from .io import result_bytes
         from .pipeline import detect_file
 
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         record = {"input_sha256": None, "grasps": None, "best_score": None, "reason": None, "error": None, "data": None}
         try:
             if not os.path.isfile(job.input):
@@ -291,6 +291,7 @@ class Labeller:
         except (NormalGraspError, OSError, MemoryError) as exc:
             record["error"] = str(exc) if isinstance(exc, NormalGraspError) else f"{type(exc).__name__}: {exc}"
         record["seconds"] = round(time.perf_counter() - t0, 6)
+        record["cpu_seconds"] = round(time.process_time() - cpu0, 6)  # the worker's CPU time: what a core costs
         return record
 
 
@@ -434,7 +435,7 @@ def _still_valid(row, job: Job, key: str, result: Path) -> bool:
 
 def _row(job: Job, key: str, **fields) -> dict:
     row = {"name": job.name, "input": job.input, "result": None, "grasps": None, "best_score": None, "reason": None,
-           "seconds": None, "error": None, "input_sha256": None, "key": key, "result_sha256": None}
+           "seconds": None, "cpu_seconds": None, "error": None, "input_sha256": None, "key": key, "result_sha256": None}
     row.update(fields)
     return row
 
@@ -445,7 +446,8 @@ def _finish(out: Path, job: Job, key: str, record: dict, settings: Settings) -> 
     from .io import write_atomic
 
     path = settings.result_path(out, job.name)
-    fields = {k: record.get(k) for k in ("grasps", "best_score", "reason", "seconds", "error", "input_sha256")}
+    fields = {k: record.get(k) for k in ("grasps", "best_score", "reason", "seconds", "cpu_seconds", "error",
+                                         "input_sha256")}
     if record.get("error") is None:
         data = record["data"]
         write_atomic(path, lambda f: f.write(data))
