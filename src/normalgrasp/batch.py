@@ -36,6 +36,7 @@ import os
 import re
 import sys
 import time
+from contextlib import closing
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path, PurePosixPath
@@ -325,9 +326,9 @@ def run_batch(jobs, out_dir, settings: Settings, *, engine: str = "local", worke
                 todo.append((job, key))
         skipped, failed = len(rows) - sum(1 for r in rows.values() if r["error"]), 0
         try:
-            with open(out / JOURNAL, "ab") as log:
-                done = serve(partial(Labeller, settings), [job for job, _ in todo], workers, engine=engine,
-                             address=address, threads=threads, timeout=timeout)
+            done = serve(partial(Labeller, settings), [job for job, _ in todo], workers, engine=engine,
+                         address=address, threads=threads, timeout=timeout)
+            with open(out / JOURNAL, "ab") as log, closing(done):  # closing: the workers stop on Ctrl-C too
                 for n, item in enumerate(done, start=1):
                     job, key = todo[item.index]
                     record = item.value if item.error is None else {"error": item.error}

@@ -231,8 +231,12 @@ def _serve_ray(make_worker, tasks, workers, address, threads, timeout):
         import logging
 
         local_cpus = None if address else (workers or cpu_count()) * (threads or 1)
-        ray.init(address=address, num_cpus=local_cpus, include_dashboard=False, logging_level=logging.WARNING,
-                 log_to_driver=False)
+        try:
+            ray.init(address=address, num_cpus=local_cpus, include_dashboard=False, logging_level=logging.WARNING,
+                     log_to_driver=False)
+        except Exception as exc:  # Ray raises several kinds (ConnectionError, ValueError, RuntimeError)
+            where = f"the Ray cluster at '{address}'" if address else "a local Ray instance"
+            raise NormalGraspError(f"cannot start or reach {where}: {_ray_cause(exc)}") from None
     try:
         cpus = threads or 1
         if workers is None:
@@ -242,35 +246,38 @@ def _serve_ray(make_worker, tasks, workers, address, threads, timeout):
 
         # pickled here, unpickled by each actor once its threads are limited; through the object store once
         factory = ray.put(cloudpickle.dumps(make_worker))
-
-        def start():
-            actor = Actor.remote(factory, threads)
-            try:
-                ray.get(actor.ready.remote())
-            except ray.exceptions.RayError as exc:
-                raise NormalGraspError(f"a Ray worker could not start: {_ray_cause(exc)}") from None
-            return actor
-
         pending = deque(enumerate(tasks))
-        actors = [start() for _ in range(min(workers, len(tasks)))]
-        running = {}  # object ref -> (actor slot, task index, start time)
+        actors, starting, running = {}, {}, {}  # slot -> actor; ready ref -> slot; result ref -> (slot, index, t0)
+
+        def start(slot):  # an actor that may wait for a CPU: the others work meanwhile
+            actors[slot] = Actor.remote(factory, threads)
+            starting[actors[slot].ready.remote()] = slot
 
         def submit(slot):
             index, task = pending.popleft()
             running[actors[slot].run.remote(task)] = (slot, index, time.perf_counter())
 
-        for slot in range(len(actors)):
-            if pending:
-                submit(slot)
-        while running:
-            ready, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
+        for slot in range(min(workers, len(tasks))):
+            start(slot)
+        while running or (pending and starting):
+            ready, _ = ray.wait(list(running) + list(starting), num_returns=1, timeout=1.0)
             for ref in ready:
+                if ref in starting:
+                    slot = starting.pop(ref)
+                    try:
+                        ray.get(ref)
+                    except ray.exceptions.RayError as exc:
+                        raise NormalGraspError(f"a Ray worker could not start: {_ray_cause(exc)}") from None
+                    if pending:
+                        submit(slot)
+                    continue
                 slot, index, _ = running.pop(ref)
                 try:
                     value, error = ray.get(ref)
-                except ray.exceptions.RayActorError as exc:
-                    value, error = None, f"worker died ({_ray_cause(exc)})"
-                    actors[slot] = start()
+                except ray.exceptions.RayError as exc:  # the actor, its process or its node is gone
+                    yield Done(index, None, f"worker died ({_ray_cause(exc)})")
+                    start(slot)
+                    continue
                 yield Done(index, value, error)
                 if pending:
                     submit(slot)
@@ -278,10 +285,8 @@ def _serve_ray(make_worker, tasks, workers, address, threads, timeout):
                 if timeout is not None and time.perf_counter() - t0 > timeout:
                     del running[ref]
                     ray.kill(actors[slot])
-                    actors[slot] = start()
+                    start(slot)
                     yield Done(index, None, f"timeout after {timeout:g} s", timed_out=True)
-                    if pending:
-                        submit(slot)
     finally:
         if started:
             ray.shutdown()

@@ -186,19 +186,22 @@ def run_trials(tasks, work, crashed, workers: int, progress, engine: str = "loca
         if address is not None:
             raise ConfigError("an address is for the ray engine: add --engine ray")
         return _run_forked(tasks, work, crashed, workers, progress)
+    from contextlib import closing
     from functools import partial
 
     from ..engines import serve
 
     results = {}
-    for done in serve(partial(_actor_work, work), tasks, workers, engine=engine, address=address, threads=None,
-                      timeout=TRIAL_TIMEOUT):
-        record = done.value if done.error is None else crashed(tasks[done.index], done.error)
-        if done.timed_out:
-            record["reason"] = "timeout"
-        results[done.index] = record
-        if progress is not None:
-            progress(len(results), len(tasks), record)
+    finished = serve(partial(_actor_work, work), tasks, workers, engine=engine, address=address, threads=None,
+                     timeout=TRIAL_TIMEOUT)
+    with closing(finished):  # the actors stop on Ctrl-C too
+        for done in finished:
+            record = done.value if done.error is None else crashed(tasks[done.index], done.error)
+            if done.timed_out:
+                record["reason"] = "timeout"
+            results[done.index] = record
+            if progress is not None:
+                progress(len(results), len(tasks), record)
     return [results[k] for k in range(len(tasks))]
 
 
