@@ -328,6 +328,8 @@ def run_batch(jobs, out_dir, settings: Settings, *, engine: str = "local", worke
         try:
             done = serve(partial(Labeller, settings), [job for job, _ in todo], workers, engine=engine,
                          address=address, threads=threads, timeout=timeout)
+            if progress is not None and todo:
+                progress(0, len(todo), 0)
             with open(out / JOURNAL, "ab") as log, closing(done):  # closing: the workers stop on Ctrl-C too
                 for n, item in enumerate(done, start=1):
                     job, key = todo[item.index]
