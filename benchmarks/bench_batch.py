@@ -67,9 +67,12 @@ def timed_run(manifest: Path, out: Path, engine: str, workers: int, threads: int
         raise SystemExit(f"batch failed ({proc.returncode}): {proc.stderr.strip()}")
     rows = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines()]
     seconds = [r["seconds"] for r in rows]
+    cpu = {c: round(statistics.median(r["cpu_seconds"] for r in rows if r["name"].split("/", 1)[1] == c), 3)
+           for c in CAPTURES}  # the median over the repeats: the workers' first (cold) inputs left out
     return {"engine": engine, "workers": workers, "threads": threads, "items": items, "wall_s": round(wall, 2),
             "items_per_s": round(items / wall, 3), "failed": sum(1 for r in rows if r["error"]),
             "item_seconds_median": round(statistics.median(seconds), 3), "item_seconds_sum": round(sum(seconds), 1),
+            "cpu_seconds_by_capture": cpu, "cpu_seconds_mean": round(statistics.mean(cpu.values()), 3),
             "exit_code": proc.returncode}
 
 
@@ -197,6 +200,9 @@ def main(argv=None) -> int:
                   f"inputs/s (median {run['item_seconds_median']:.2f} s per input in its worker; "
                   f"{run['failed']} failed; same bytes as run 1: {run['same_bytes_as_first_run']}) "
                   f"[load {load()}]")
+            print("  CPU s per input (median over repeats): " + ", ".join(
+                f"{c.split('/')[1]} {v:.3f}" for c, v in run["cpu_seconds_by_capture"].items())
+                + f"; mean {run['cpu_seconds_mean']:.3f}")
         report["costs"] = driver_costs(tmp / "run0", real)
         print(f"driver per input: result write + journal line {report['costs']['write_and_journal_ms']} ms; "
               f"input hash {report['costs']['hash_mb_per_s']} MB/s; input {report['costs']['input_mb_mean']} MB, "
