@@ -260,6 +260,7 @@ def test_folders_globs_and_files_name_results_by_their_relative_paths(tmp_path):
         list_jobs([tmp_path / "nope.pcd"])
     with pytest.raises(InputError, match="inside the output folder"):
         run_batch(list_jobs([tmp_path / "x"]), tmp_path, SETTINGS)
+    assert [j.name for j in list_jobs([tmp_path], exclude=tmp_path / "y")] == ["a.pcd", "b.npy"]  # y/: the output
 
 
 def test_a_second_batch_on_the_same_folder_is_refused(tmp_path):

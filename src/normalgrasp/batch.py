@@ -109,9 +109,10 @@ class Settings:
 
 # -- inputs ------------------------------------------------------------------------------------
 
-def list_jobs(inputs, camera2world=None, intrinsics=None, units: str = "m") -> list:
+def list_jobs(inputs, camera2world=None, intrinsics=None, units: str = "m", exclude=None) -> list:
     """The :class:`Job` of every input: files, folders (every cloud file under them, sorted;
-    hidden files skipped), glob patterns, and ``.csv`` manifests. ``camera2world``,
+    hidden files and those under the folder ``exclude``, the output, skipped), glob patterns,
+    and ``.csv`` manifests. ``camera2world``,
     ``intrinsics`` and ``units`` apply to every input whose manifest row does not set its own.
     An input that does not exist is refused (InputError); a manifest row that cannot be read
     becomes a job with an ``error``. Two inputs with the same result name are refused."""
@@ -122,6 +123,7 @@ def list_jobs(inputs, camera2world=None, intrinsics=None, units: str = "m") -> l
                 "units": units}
     rows = []  # (path, id or None, options, error)
     seen = set()
+    skip = None if exclude is None else Path(os.path.abspath(exclude))
     for given in inputs:
         given = str(given)
         path = Path(given)
@@ -130,7 +132,8 @@ def list_jobs(inputs, camera2world=None, intrinsics=None, units: str = "m") -> l
             continue
         if path.is_dir():
             found = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix.lower() in CLOUD_SUFFIXES
-                           and not any(part.startswith(".") for part in p.relative_to(path).parts))
+                           and not any(part.startswith(".") for part in p.relative_to(path).parts)
+                           and not (skip and Path(os.path.abspath(p)).is_relative_to(skip)))
             if not found:
                 raise InputError(f"folder '{given}' holds no cloud file ({' '.join(CLOUD_SUFFIXES)})")
         elif path.is_file():
@@ -564,7 +567,7 @@ def run(args) -> int:
         raise ConfigError("--address is for the ray engine: add --engine ray")
     settings = Settings(detector_config(args), args.format, timing=not args.no_timing)
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
-    jobs = list_jobs(args.inputs, camera2world, args.intrinsics, args.units)
+    jobs = list_jobs(args.inputs, camera2world, args.intrinsics, args.units, exclude=args.output)
     bar = Bar(not args.quiet)
     try:
         counts = run_batch(jobs, args.output, settings, engine=args.engine, workers=args.workers, threads=args.threads,
