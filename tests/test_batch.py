@@ -226,7 +226,7 @@ def without_input(result) -> dict:
 def test_manifest_rows_that_cannot_run_become_error_rows_and_bad_manifests_are_refused(tmp_path):
     (tmp_path / "a.npy").write_bytes(b"")
     rows = ["input,id,viewpoint,camera_pose,units", "a.npy,ok,,,", "a.npy,v,1 2,,", "a.npy,../up,,,",
-            "a.npy,p,,1 0 0,", "a.npy,u,,,km", "a.npy,q,,missing_pose.txt,"]
+            "a.npy,p,,1 0 0,", "a.npy,u,,,km", "a.npy,q,,missing_pose.txt,", "a.npy,both,1 2 3,pose.txt,"]
     manifest = tmp_path / "m.csv"
     manifest.write_text("\n".join(rows) + "\n")
     jobs = {j.name: j for j in list_jobs([manifest])}
@@ -236,6 +236,7 @@ def test_manifest_rows_that_cannot_run_become_error_rows_and_bad_manifests_are_r
     assert "camera_pose must be 16 numbers" in jobs["p"].error
     assert "units must be m or mm" in jobs["u"].error
     assert "missing_pose.txt" in jobs["q"].error and "not found" in jobs["q"].error
+    assert "not both" in jobs["both"].error
     for header, words in (("inputs,id", "unknown column 'inputs'"), ("id", "no 'input' column"),
                           ("input,input", "a column named twice")):
         bad = tmp_path / "bad.csv"
@@ -274,10 +275,11 @@ def test_a_second_batch_on_the_same_folder_is_refused(tmp_path):
 
 def test_summary_is_parquet_with_pyarrow_and_jsonl_without(tmp_path, monkeypatch):
     rows = [{"name": "a", "input": "/a.npy", "result": "a.json", "grasps": 3, "best_score": 0.5, "reason": None,
-             "seconds": 1.5, "cpu_seconds": 1.4, "error": None, "input_sha256": "00", "key": "11"},
+             "warnings": "the cloud has 2 duplicate points", "seconds": 1.5, "cpu_seconds": 1.4, "error": None,
+             "input_sha256": "00", "key": "11"},
             {"name": "b", "input": "/b.npy", "result": None, "grasps": None, "best_score": None, "reason": None,
-             "seconds": 0.1, "cpu_seconds": None, "error": "input '/b.npy' is truncated", "input_sha256": None,
-             "key": "11"}]
+             "warnings": None, "seconds": 0.1, "cpu_seconds": None, "error": "input '/b.npy' is truncated",
+             "input_sha256": None, "key": "11"}]
     pytest.importorskip("pyarrow", reason="pyarrow (the ray extra) is not installed")
     assert write_summary(rows, tmp_path).name == "summary.parquet"
     assert read_summary(tmp_path) == rows

@@ -61,8 +61,8 @@ SUMMARY = "summary"
 EXIT_FAILED = 100  # exit code 100 + n (n at most 100) when n inputs failed
 HASH_CHUNK = 2**20
 SUMMARY_COLUMNS = (("name", "string"), ("input", "string"), ("result", "string"), ("grasps", "int64"),
-                   ("best_score", "float64"), ("reason", "string"), ("seconds", "float64"), ("cpu_seconds", "float64"),
-                   ("error", "string"), ("input_sha256", "string"), ("key", "string"))
+                   ("best_score", "float64"), ("reason", "string"), ("warnings", "string"), ("seconds", "float64"),
+                   ("cpu_seconds", "float64"), ("error", "string"), ("input_sha256", "string"), ("key", "string"))
 
 
 @dataclass(frozen=True)
@@ -109,18 +109,19 @@ class Settings:
 
 # -- inputs ------------------------------------------------------------------------------------
 
-def list_jobs(inputs, camera2world=None, intrinsics=None, units: str = "m", exclude=None) -> list:
+def list_jobs(inputs, camera2world=None, intrinsics=None, units: str = "m", exclude=None, viewpoint=None) -> list:
     """The :class:`Job` of every input: files, folders (every cloud file under them, sorted;
     hidden files and those under the folder ``exclude``, the output, skipped), glob patterns,
     and ``.csv`` manifests. ``camera2world``,
-    ``intrinsics`` and ``units`` apply to every input whose manifest row does not set its own.
+    ``viewpoint``, ``intrinsics`` and ``units`` apply to every input whose manifest row does not
+    set its own (a row's camera pose replaces a default viewpoint, and the other way round).
     An input that does not exist is refused (InputError); a manifest row that cannot be read
     becomes a job with an ``error``. Two inputs with the same result name are refused."""
     from .io import CLOUD_SUFFIXES
 
     pose = None if camera2world is None else _pose_tuple(camera2world)
-    defaults = {"camera2world": pose, "intrinsics": None if intrinsics is None else tuple(map(float, intrinsics)),
-                "units": units}
+    defaults = {"camera2world": pose, "viewpoint": None if viewpoint is None else tuple(map(float, viewpoint)),
+                "intrinsics": None if intrinsics is None else tuple(map(float, intrinsics)), "units": units}
     rows = []  # (path, id or None, options, error)
     seen = set()
     skip = None if exclude is None else Path(os.path.abspath(exclude))
@@ -160,7 +161,7 @@ def list_jobs(inputs, camera2world=None, intrinsics=None, units: str = "m", excl
             raise InputError(f"inputs '{names[name]}' and '{path}' would both be written as '{name}': "
                              "give manifest rows distinct ids")
         names[name] = path
-        jobs.append(Job(name, path, options["camera2world"], options.get("viewpoint"), options["intrinsics"],
+        jobs.append(Job(name, path, options["camera2world"], options["viewpoint"], options["intrinsics"],
                         options["units"], error))
     return jobs
 
@@ -209,13 +210,15 @@ def _manifest_rows(path: Path, defaults: dict) -> list:
                 if row["units"] not in ("m", "mm"):
                     raise InputError(f"units must be m or mm, got '{row['units']}'")
                 options["units"] = row["units"]
+            if row.get("camera_pose") and row.get("viewpoint"):
+                raise InputError("give camera_pose (a camera-frame cloud) or viewpoint (a world-frame cloud), not both")
             if row.get("camera_pose"):
                 numbers = _numbers(row["camera_pose"])
                 pose = load_camera_pose(folder / row["camera_pose"]) if numbers is None else np.reshape(
                     _count(numbers, 16, "camera_pose"), (4, 4))
-                options["camera2world"] = _pose_tuple(pose)
+                options.update(camera2world=_pose_tuple(pose), viewpoint=None)
             if row.get("viewpoint"):
-                options["viewpoint"] = _count(_numbers(row["viewpoint"]), 3, "viewpoint")
+                options.update(viewpoint=_count(_numbers(row["viewpoint"]), 3, "viewpoint"), camera2world=None)
             if row.get("intrinsics"):
                 options["intrinsics"] = _count(_numbers(row["intrinsics"]), 4, "intrinsics")
         except NormalGraspError as exc:
@@ -282,7 +285,8 @@ class Labeller:
         from .pipeline import detect_file
 
         t0, cpu0 = time.perf_counter(), time.process_time()
-        record = {"input_sha256": None, "grasps": None, "best_score": None, "reason": None, "error": None, "data": None}
+        record = {"input_sha256": None, "grasps": None, "best_score": None, "reason": None, "warnings": None,
+                  "error": None, "data": None}
         try:
             if not os.path.isfile(job.input):
                 raise InputError(f"input '{job.input}' not found")
@@ -291,7 +295,8 @@ class Labeller:
             _, result = detect_file(job.input, self.settings.config, units=job.units, camera2world=camera2world,
                                     intrinsics=job.intrinsics, viewpoint_world=job.viewpoint)
             record.update(data=result_bytes(result, self.settings.format, self.settings.timing), grasps=len(result),
-                          best_score=float(result.scores[0]) if len(result) else None, reason=result.reason)
+                          best_score=float(result.scores[0]) if len(result) else None, reason=result.reason,
+                          warnings="; ".join(result.warnings) or None)
         except (NormalGraspError, OSError, MemoryError) as exc:
             record["error"] = str(exc) if isinstance(exc, NormalGraspError) else f"{type(exc).__name__}: {exc}"
         record["seconds"] = round(time.perf_counter() - t0, 6)
@@ -441,7 +446,7 @@ def _still_valid(row, job: Job, key: str, result: Path) -> bool:
 
 def _row(job: Job, key: str, **fields) -> dict:
     row = {"name": job.name, "input": job.input, "result": None, "grasps": None, "best_score": None, "reason": None,
-           "seconds": None, "cpu_seconds": None, "error": None, "input_sha256": None, "key": key, "result_sha256": None}
+           "warnings": None, "seconds": None, "cpu_seconds": None, "error": None, "input_sha256": None, "key": key, "result_sha256": None}
     row.update(fields)
     return row
 
@@ -452,8 +457,8 @@ def _finish(out: Path, job: Job, key: str, record: dict, settings: Settings) -> 
     from .io import write_atomic
 
     path = settings.result_path(out, job.name)
-    fields = {k: record.get(k) for k in ("grasps", "best_score", "reason", "seconds", "cpu_seconds", "error",
-                                         "input_sha256")}
+    fields = {k: record.get(k) for k in ("grasps", "best_score", "reason", "warnings", "seconds", "cpu_seconds",
+                                         "error", "input_sha256")}
     if record.get("error") is None:
         data = record["data"]
         write_atomic(path, lambda f: f.write(data))
@@ -540,6 +545,8 @@ def add_arguments(parser) -> None:
                         f"(columns: {', '.join(MANIFEST_COLUMNS)}; only 'input' is required)")
     parser.add_argument("-o", "--output", required=True, help="output folder: a result file per input, "
                         f"{JOURNAL} and {SUMMARY}.parquet ({SUMMARY}.jsonl without pyarrow)")
+    parser.add_argument("--format", choices=tuple(SUFFIXES), default="json",
+                        help="json (normalgrasp schema, as detect writes it) or graspnet (GraspNet-1Billion GraspGroup .npy)")
     add_detector_arguments(parser)
     parser.add_argument("--engine", choices=ENGINES, default="local",
                         help="local: worker processes on this machine (default); ray: Ray actors, "
@@ -554,7 +561,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from .cli import detector_config
+    from .cli import check_pose_or_viewpoint, detector_config
     from .io import load_camera_pose
 
     if args.workers is not None and args.workers < 1:
@@ -565,9 +572,11 @@ def run(args) -> int:
         raise ConfigError(f"--timeout must be > 0 s, got {args.timeout}")
     if args.address is not None and args.engine != "ray":
         raise ConfigError("--address is for the ray engine: add --engine ray")
+    check_pose_or_viewpoint(args)
     settings = Settings(detector_config(args), args.format, timing=not args.no_timing)
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
-    jobs = list_jobs(args.inputs, camera2world, args.intrinsics, args.units, exclude=args.output)
+    jobs = list_jobs(args.inputs, camera2world, args.intrinsics, args.units, exclude=args.output,
+                     viewpoint=args.viewpoint)
     bar = Bar(not args.quiet)
     try:
         counts = run_batch(jobs, args.output, settings, engine=args.engine, workers=args.workers, threads=args.threads,

@@ -1,4 +1,4 @@
-"""The command line: ``normalgrasp detect | demo | fuse | batch | view | sim``.
+"""The command line: ``normalgrasp detect | demo | fuse | batch | view | sim | serve | warmup``.
 
 Every error a user can cause ends in one line on stderr and a non-zero exit code
 (``--debug`` shows the traceback); outputs are written atomically or not at all.
@@ -7,7 +7,6 @@ Every error a user can cause ends in one line on stderr and a non-zero exit code
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -15,7 +14,7 @@ from pathlib import Path
 from .errors import NormalGraspError
 
 EXIT_NO_GRASP = 5
-SUFFIXES = {"json": ".json", "graspnet": ".npy"}  # what each --format writes
+SUFFIXES = {"json": (".json",), "graspnet": (".npy",), "moveit": (".yaml", ".yml", ".json")}  # what each --format writes
 
 
 class Progress:
@@ -39,8 +38,17 @@ class Progress:
 def _add_detect(sub):
     p = sub.add_parser("detect", help="detect grasps on a point cloud or depth image",
                        description="Detect ranked parallel-jaw grasps on INPUT and write them to a file.")
-    p.add_argument("input", help="cloud file: .ply .pcd .xyz .txt .npy .npz, or a depth .png/.npy with --intrinsics")
-    p.add_argument("-o", "--output", default=None, help="output file (default: grasps.json, grasps.npy with --format graspnet)")
+    p.add_argument("input", help="cloud file: .ply .pcd .xyz .txt .npy .npz, a depth .png/.npy with --intrinsics, "
+                                 "or a ROS bag (.bag, .mcap, .db3, a ROS 2 bag folder) with --topic")
+    p.add_argument("-o", "--output", default=None,
+                   help="output file (default: grasps.json; grasps.npy with --format graspnet, grasps.yaml with --format moveit)")
+    p.add_argument("--format", choices=tuple(SUFFIXES), default="json",
+                   help="json (normalgrasp schema), graspnet (GraspNet-1Billion GraspGroup .npy) or moveit "
+                        "(moveit_msgs/Grasp messages, .yaml or .json)")
+    p.add_argument("--topic", default=None, help="ROS bag input: the PointCloud2 or depth Image topic (default: the bag's only one)")
+    p.add_argument("--index", type=int, default=None, help="ROS bag input: which message of the topic, from 0 (default 0)")
+    p.add_argument("--frame-id", default=None,
+                   help="--format moveit: the frame of the poses (default: the bag message's frame_id without --camera-pose, else world)")
     add_detector_arguments(p)
     p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
     p.add_argument("--png", default=None, help="also write a still image of the result")
@@ -49,17 +57,18 @@ def _add_detect(sub):
 
 
 def add_detector_arguments(p) -> None:
-    """The options of ``detect`` that say how to read an input and what to detect: shared by
-    ``detect`` and ``batch`` (see :func:`detector_config`)."""
-    p.add_argument("--format", choices=("json", "graspnet"), default="json",
-                   help="json (normalgrasp schema) or graspnet (GraspNet-1Billion GraspGroup .npy)")
+    """The options of ``detect`` that say how to read a cloud file and what to detect on it:
+    shared by ``detect`` and ``batch`` (see :func:`detector_config`)."""
     p.add_argument("--gripper", default=None, help="preset (thesis, short, franka, robotiq-2f85) or a TOML file; default thesis")
     p.add_argument("--top", type=int, default=None, help="number of grasps to keep (default 10)")
     p.add_argument("--config", default=None, help="TOML file with per-stage parameters")
     p.add_argument("--camera-pose", default=None, help="4x4 camera2world transform (.npy, .json or text)")
+    p.add_argument("--viewpoint", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                   help="the camera position, for a single view given in the world frame (default: the origin, "
+                        "or the --camera-pose origin)")
     p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"), default=None,
                    help="pinhole intrinsics in pixels, for depth images")
-    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates and of the camera pose's translation (default m)")
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="units of the input coordinates, of the camera pose's translation and of --viewpoint (default m)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     p.add_argument("--samples", type=int, default=None, help="number of sampled surface points, by farthest-point sampling (default: one every 2 mm of the objects, [sampling] spacing)")
     p.add_argument("--approach-cone", type=float, nargs=4, metavar=("AX", "AY", "AZ", "DEG"), default=None,
@@ -76,7 +85,7 @@ def detector_config(args):
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
-    overrides = {}
+    overrides = {}  # only the flags given: the rest stays as --config has it
     ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
     if ranking:
         overrides["ranking"] = ranking
@@ -94,27 +103,47 @@ def detector_config(args):
     return load_config(args.config, gripper=args.gripper, seed=args.seed, **overrides)
 
 
+def check_pose_or_viewpoint(args) -> None:
+    if args.viewpoint is not None and args.camera_pose is not None:
+        raise _usage("give --camera-pose (a camera-frame cloud) or --viewpoint (a world-frame cloud), not both")
+
+
 def run_detect(args) -> int:
     from .errors import InputError
-    from .io import check_output, load_camera_pose, write_graspnet, write_json
-    from .pipeline import detect_file
+    from .io import check_output, json_text, load_camera_pose, write_graspnet, write_json
+    from .pipeline import detect
 
-    output = args.output or f"grasps{SUFFIXES[args.format]}"
+    check_pose_or_viewpoint(args)
+    output = args.output or f"grasps{SUFFIXES[args.format][0]}"
     suffix = Path(output).suffix.lower()
-    if suffix and suffix != SUFFIXES[args.format]:
-        raise InputError(f"output '{output}': --format {args.format} writes a {SUFFIXES[args.format]} file, not {suffix} "
-                         f"(formats: {', '.join(f'{k} {v}' for k, v in SUFFIXES.items())})")
+    if (suffix or args.format == "moveit") and suffix not in SUFFIXES[args.format]:
+        formats = ", ".join(f"{k} {' '.join(v)}" for k, v in SUFFIXES.items())
+        raise InputError(f"output '{output}': --format {args.format} writes a {' or '.join(SUFFIXES[args.format])} file, "
+                         f"not {suffix or 'one without a suffix'} (formats: {formats})")
+    if args.index is not None and args.index < 0:
+        raise _usage(f"--index must be >= 0, got {args.index}")
+    if args.frame_id is not None and args.format != "moveit":
+        raise _usage(f"--frame-id names the frame of --format moveit's poses; --format {args.format} has none")
     for path in (output, args.html, args.png):
         if path is not None:
             check_output(path, (args.input, args.camera_pose, args.config, args.gripper))
     config = detector_config(args)
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
-    cloud, result = detect_file(args.input, config, units=args.units, camera2world=camera2world,
-                                intrinsics=args.intrinsics, progress=progress)
+    t0 = time.perf_counter()
+    cloud, frame_id = _load_input(args, camera2world)
+    load_seconds = time.perf_counter() - t0
+    result = detect(cloud, config=config, progress=progress)
+    result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
     progress.close()
+    for warning in result.warnings:  # even with --quiet: wrong input never passes silently
+        print(f"normalgrasp: warning: {warning}", file=sys.stderr)
     if args.format == "graspnet":
         write_graspnet(result, output)
+    elif args.format == "moveit":
+        from .moveit import write_moveit
+
+        write_moveit(result, output, args.frame_id or (frame_id if camera2world is None else None) or "world")
     else:
         write_json(result, output)
     if args.html or args.png:
@@ -122,14 +151,34 @@ def run_detect(args) -> int:
 
         render(result, cloud, html=args.html, png=args.png)
     if args.json:
-        print(json.dumps(result.to_dict(), indent=1))
+        print(json_text(result), end="")
     elif not args.quiet:
+        if frame_id is not None:
+            print(f"input frame_id '{frame_id}': the grasps are in "
+                  + ("that frame" if camera2world is None else "the world frame of --camera-pose"))
         print(result.table())
         print(f"{len(result)} grasps in {result.seconds:.2f} s -> {output}")
     if not len(result):
         print(f"normalgrasp: no grasp found: {result.reason}", file=sys.stderr)
         return EXIT_NO_GRASP
     return 0
+
+
+def _load_input(args, camera2world):
+    """``(Cloud, frame_id)``: a ROS bag message (frame_id from its header) or a cloud file (frame_id None)."""
+    from .io import load_cloud
+    from .rosbag import is_bag, load_bag
+
+    if is_bag(args.input):
+        cloud, message = load_bag(args.input, args.topic, args.index or 0, args.units, camera2world, args.intrinsics,
+                                  args.viewpoint)
+        return cloud, message.frame_id
+    if args.topic is not None or args.index is not None:
+        raise _usage(f"--topic and --index are for ROS bag inputs (.bag, .mcap, .db3 or a ROS 2 bag folder), "
+                     f"not '{args.input}'")
+    cloud = load_cloud(args.input, units=args.units, camera2world=camera2world, intrinsics=args.intrinsics,
+                       viewpoint_world=args.viewpoint)
+    return cloud, None
 
 
 def _add_demo(sub):
@@ -163,15 +212,9 @@ def run_demo(args) -> int:
 
 
 def _viz_outputs(out: Path) -> list:
-    try:
-        import matplotlib  # noqa: F401
+    from .errors import optional
 
-        import normalgrasp.viz  # noqa: F401
-    except ImportError as exc:
-        from .errors import missing_package
-
-        if missing_package(exc) is None:
-            raise
+    if optional("matplotlib") is None:
         return []
     return ["--html", str(out / "view.html"), "--png", str(out / "view.png")]
 
@@ -231,6 +274,22 @@ def _add_batch(sub):
     p.set_defaults(run=batch.run)
 
 
+def _add_warmup(sub):
+    p = sub.add_parser("warmup", help="compile the numba kernels once, into numba's cache (scripts/setup.sh runs it)",
+                       description="Run every compiled kernel once on synthetic scenes, so that the first detect "
+                                   "after installing loads them from numba's cache instead of compiling them.")
+    p.set_defaults(run=run_warmup)
+
+
+def run_warmup(args) -> int:
+    from .warmup import warmup
+
+    report = warmup()
+    if not args.quiet:
+        print(f"kernels compiled and cached in {report['seconds']:.1f} s")
+    return 0
+
+
 def _add_plugin(sub, name: str, module: str, extra: str, help_text: str):
     """A subcommand whose implementation lives in an optional subpackage with
     ``add_arguments(parser)`` and ``run(args) -> int``."""
@@ -270,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="normalgrasp", description="Analytical 6-DOF grasp detection from point clouds.")
     parser.add_argument("--version", action="version", version=f"normalgrasp {__version__}")
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    common.add_argument("--quiet", action="store_true", help="print nothing but errors and warnings")
     common.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=lambda **kw: argparse.ArgumentParser(parents=[common], **kw))
     _add_detect(sub)
@@ -279,6 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_batch(sub)
     _add_plugin(sub, "view", "normalgrasp.viz.cli", "viz", "view grasps.json as an interactive HTML page or a PNG")
     _add_plugin(sub, "sim", "normalgrasp.sim.cli", "sim", "execute grasps in MuJoCo and measure success")
+    _add_plugin(sub, "serve", "normalgrasp.serve", "serve", "serve grasp detection over HTTP (FastAPI), warm, for a robot")
+    _add_warmup(sub)
     return parser
 
 
