@@ -41,10 +41,15 @@ def load() -> str:
     return " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
+OBJECT_ONLY = {"gpd/krylon.pcd": "true,true", "pcl/milk_color.pcd": "true,false"}  # no_table, complete (SOURCE.md)
+
+
 def write_manifest(path: Path, real: Path, repeats: int) -> int:
     """One row per capture and repeat, ids ``rKK/<capture>``: every row a separate input. The
-    captures are in their camera frame (no pose); the 6-DOF GraspNet frames carry their intrinsics."""
-    rows = ["input,id"] + [f"{real / c},r{k:02d}/{c}" for k in range(repeats) for c in CAPTURES]
+    captures are in their camera frame (no pose); the 6-DOF GraspNet frames carry their
+    intrinsics; the two object-only clouds have no table (the Krylon can is a fused 360-degree scan)."""
+    rows = ["input,id,no_table,complete"] + [f"{real / c},r{k:02d}/{c},{OBJECT_ONLY.get(c, ',')}"
+                                           for k in range(repeats) for c in CAPTURES]
     path.write_text("\n".join(rows) + "\n")
     return len(rows) - 1
 
@@ -86,7 +91,8 @@ def kill_test(manifest: Path, out: Path, engine: str, workers: int, kill_at: int
         time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    journaled = {json.loads(line)["name"] for line in journal.read_text().splitlines() if line.endswith("}")}
+    journaled = {json.loads(line)["name"] for line in journal.read_text().splitlines()
+                 if line.endswith("}") and json.loads(line)["result"]}  # with a result file (not an error row)
     on_disk = {p.relative_to(out).as_posix()[:-len(".json")] for p in out.rglob("*.json")}
     stamps = {n: os.stat(out / f"{n}.json").st_mtime_ns for n in journaled}
     lines = journal.read_bytes().count(b"\n")

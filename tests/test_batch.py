@@ -33,14 +33,15 @@ def small_scene(folder: Path, seed: int):
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
-    """Six synthetic inputs, one manifest row each, using every per-row option: camera-frame
+    """Seven synthetic inputs, one manifest row each, using every per-row option: camera-frame
     scenes with a pose file, a depth image with intrinsics and an inline pose, a world-frame cloud
-    with a viewpoint; plus two real captures (plain inputs) when ../shared is present."""
+    in millimetres with a viewpoint, a complete object without a table; plus two real captures
+    (plain inputs) when ../shared is present."""
     folder = tmp_path_factory.mktemp("inputs")
-    rows = ["input,id,camera_pose,viewpoint,intrinsics,units"]
+    rows = ["input,id,camera_pose,viewpoint,intrinsics,units,no_table,complete"]
     for seed in range(4):
         cloud, pose = small_scene(folder, seed)
-        rows.append(f"{cloud},s{seed},{pose},,,")
+        rows.append(f"{cloud},s{seed},{pose},,,,,")
     import open3d as o3d
 
     table = o3d.geometry.TriangleMesh.create_box(0.6, 0.6, 0.02)
@@ -49,10 +50,13 @@ def inputs(tmp_path_factory):
     depth = scenes.render_depth_image([table, scenes.box_mesh((0.05, 0.08, 0.1))], camera2world, rng=0, **SMALL,
                                       fy=SMALL["fx"])
     np.save(folder / "depth.npy", depth)
-    rows.append(f"depth.npy,depth,{' '.join(map(str, camera2world.ravel()))},,{SMALL['fx']} {SMALL['fx']} 100 75,")
+    rows.append(f"depth.npy,depth,{' '.join(map(str, camera2world.ravel()))},,{SMALL['fx']} {SMALL['fx']} 100 75,,,")
     points_world, _ = scenes.box_on_table(spacing=0.004)
     np.savetxt(folder / "box_world.xyz", points_world * 1000)
-    rows.append("box_world.xyz,box,,500 0 600,,mm")
+    rows.append("box_world.xyz,box,,500 0 600,,mm,,")
+    object_points, _ = scenes.box_surface((0.05, 0.07, 0.1), 0.003, bottom=True)
+    np.savetxt(folder / "object.xyz", object_points)
+    rows.append("object.xyz,object,,,,,yes,true")
     (folder / "manifest.csv").write_text("\n".join(rows) + "\n")
     given = [folder / "manifest.csv"] + ([REAL / name for name in REAL_INPUTS] if REAL.is_dir() else [])
     return folder, list_jobs(given)
@@ -79,12 +83,14 @@ def test_every_result_is_the_detectors_own_for_its_row_options(inputs, local_run
     from normalgrasp.pipeline import detect_file
 
     _, jobs = inputs
-    assert [j.name for j in jobs][:6] == ["s0", "s1", "s2", "s3", "depth", "box"]
+    assert [j.name for j in jobs][:7] == ["s0", "s1", "s2", "s3", "depth", "box", "object"]
     box = next(j for j in jobs if j.name == "box")
     assert box.units == "mm" and box.viewpoint == (500.0, 0.0, 600.0)
-    for job in jobs[:6]:
+    complete = load_config(preprocess={"table": False}, normals={"orientation": "outward"})  # --no-table --complete
+    for job in jobs[:7]:
         pose = None if job.camera2world is None else np.reshape(job.camera2world, (4, 4))
-        _, result = detect_file(job.input, SETTINGS.config, units=job.units, camera2world=pose,
+        config = complete if job.name == "object" else SETTINGS.config
+        _, result = detect_file(job.input, config, units=job.units, camera2world=pose,
                                 intrinsics=job.intrinsics, viewpoint_world=job.viewpoint)
         assert len(result) > 0, (job.name, result.reason)
         assert local_run[1][job.name] == result_bytes(result, "json", timing=False), job.name
@@ -99,7 +105,7 @@ def test_every_result_is_the_detectors_own_for_its_row_options(inputs, local_run
 
 
 def test_one_worker_with_two_threads_writes_the_same_bytes_and_timing_only_in_its_fields(inputs, local_run, tmp_path):
-    jobs = inputs[1][:6]  # the synthetic ones
+    jobs = inputs[1][:7]  # the synthetic ones
     timed = Settings(SETTINGS.config, "json", timing=True)
     assert run_batch(jobs, tmp_path, timed, workers=1, threads=2)["failed"] == 0
     for job in jobs:
@@ -225,8 +231,9 @@ def without_input(result) -> dict:
 
 def test_manifest_rows_that_cannot_run_become_error_rows_and_bad_manifests_are_refused(tmp_path):
     (tmp_path / "a.npy").write_bytes(b"")
-    rows = ["input,id,viewpoint,camera_pose,units", "a.npy,ok,,,", "a.npy,v,1 2,,", "a.npy,../up,,,",
-            "a.npy,p,,1 0 0,", "a.npy,u,,,km", "a.npy,q,,missing_pose.txt,", "a.npy,both,1 2 3,pose.txt,"]
+    rows = ["input,id,viewpoint,camera_pose,units,no_table", "a.npy,ok,,,,", "a.npy,v,1 2,,,", "a.npy,../up,,,,",
+            "a.npy,p,,1 0 0,,", "a.npy,u,,,km,", "a.npy,q,,missing_pose.txt,,", "a.npy,both,1 2 3,pose.txt,,",
+            "a.npy,flat,,,,no", "a.npy,flag,,,,maybe"]
     manifest = tmp_path / "m.csv"
     manifest.write_text("\n".join(rows) + "\n")
     jobs = {j.name: j for j in list_jobs([manifest])}
@@ -237,6 +244,8 @@ def test_manifest_rows_that_cannot_run_become_error_rows_and_bad_manifests_are_r
     assert "units must be m or mm" in jobs["u"].error
     assert "missing_pose.txt" in jobs["q"].error and "not found" in jobs["q"].error
     assert "not both" in jobs["both"].error
+    assert (jobs["flat"].no_table, jobs["flat"].error, jobs["ok"].no_table) == (False, None, None)
+    assert "no_table must be true or false" in jobs["flag"].error
     for header, words in (("inputs,id", "unknown column 'inputs'"), ("id", "no 'input' column"),
                           ("input,input", "a column named twice")):
         bad = tmp_path / "bad.csv"

@@ -53,7 +53,10 @@ MANIFEST_COLUMNS = {
     "viewpoint": "x y z: the camera position in the world frame, for clouds given in the world frame",
     "intrinsics": "fx fy cx cy in pixels, for depth images",
     "units": "m or mm",
+    "no_table": "true or false: the cloud has no supporting plane (detect's --no-table)",
+    "complete": "true or false: the cloud is complete (fused): normals outward (detect's --complete)",
 }
+FLAGS = {"true": True, "yes": True, "1": True, "false": False, "no": False, "0": False}
 MAX_MANIFEST_BYTES = 64 * 2**20  # a manifest larger than this is refused before it is read
 SUFFIXES = {"json": ".json", "graspnet": ".npy"}
 JOURNAL = "journal.jsonl"
@@ -74,6 +77,7 @@ class Job:
     camera2world : (4, 4) as 16 floats row-major, or None (the camera frame is the world frame)
     viewpoint : (3,) camera position in the world frame, in ``units``, or None
     intrinsics : (fx, fy, cx, cy) pixels, or None
+    no_table, complete : the row's ``--no-table`` and ``--complete``, or None (as the command line says)
     error : why the manifest row cannot be run (the job is reported, never run), or None
     """
 
@@ -84,10 +88,23 @@ class Job:
     intrinsics: "tuple | None" = None
     units: str = "m"
     error: "str | None" = None
+    no_table: "bool | None" = None
+    complete: "bool | None" = None
 
     def options(self) -> dict:
         return {"camera2world": self.camera2world, "viewpoint": self.viewpoint, "intrinsics": self.intrinsics,
-                "units": self.units}
+                "units": self.units, "no_table": self.no_table, "complete": self.complete}
+
+    def config(self, config):
+        """``config`` with this job's ``no_table`` and ``complete`` applied."""
+        from .normals import NormalParams
+
+        stages = {}
+        if self.no_table is not None:
+            stages["preprocess"] = {"table": not self.no_table}
+        if self.complete is not None:
+            stages["normals"] = {"orientation": "outward" if self.complete else NormalParams.orientation}
+        return config.replace(**stages) if stages else config
 
 
 @dataclass(frozen=True)
@@ -162,7 +179,7 @@ def list_jobs(inputs, camera2world=None, intrinsics=None, units: str = "m", excl
                              "give manifest rows distinct ids")
         names[name] = path
         jobs.append(Job(name, path, options["camera2world"], options["viewpoint"], options["intrinsics"],
-                        options["units"], error))
+                        options["units"], error, options.get("no_table"), options.get("complete")))
     return jobs
 
 
@@ -221,6 +238,11 @@ def _manifest_rows(path: Path, defaults: dict) -> list:
                 options.update(viewpoint=_count(_numbers(row["viewpoint"]), 3, "viewpoint"), camera2world=None)
             if row.get("intrinsics"):
                 options["intrinsics"] = _count(_numbers(row["intrinsics"]), 4, "intrinsics")
+            for flag in ("no_table", "complete"):
+                if row.get(flag):
+                    if row[flag].lower() not in FLAGS:
+                        raise InputError(f"{flag} must be true or false, got '{row[flag]}'")
+                    options[flag] = FLAGS[row[flag].lower()]
         except NormalGraspError as exc:
             error = f"{where}: {exc}"
         if name is None and not given:
@@ -292,8 +314,8 @@ class Labeller:
                 raise InputError(f"input '{job.input}' not found")
             record["input_sha256"] = file_sha256(job.input)
             camera2world = None if job.camera2world is None else np.reshape(job.camera2world, (4, 4))
-            _, result = detect_file(job.input, self.settings.config, units=job.units, camera2world=camera2world,
-                                    intrinsics=job.intrinsics, viewpoint_world=job.viewpoint)
+            _, result = detect_file(job.input, job.config(self.settings.config), units=job.units,
+                                    camera2world=camera2world, intrinsics=job.intrinsics, viewpoint_world=job.viewpoint)
             record.update(data=result_bytes(result, self.settings.format, self.settings.timing), grasps=len(result),
                           best_score=float(result.scores[0]) if len(result) else None, reason=result.reason,
                           warnings="; ".join(result.warnings) or None)
