@@ -196,18 +196,22 @@ def test_benchmark_is_deterministic_in_its_placements(tmp_path):
     assert a["trials"][0]["success"] == b["trials"][0]["success"]
 
 
-def test_ray_engine_runs_the_same_trials_as_the_forked_processes(ray_cluster, tmp_path, monkeypatch):
+def test_ray_engine_runs_the_same_trials_as_the_forked_processes(tmp_path, monkeypatch):
+    ray = pytest.importorskip("ray", reason="the ray extra is not installed: pip install 'normalgrasp[ray]'")
     from normalgrasp.sim import benchmark
 
     objects = write_box_objects(tmp_path / "objects")
+    assert not ray.is_initialized()  # a process connected to Ray forks children that may crash (its gRPC threads)
     runs = {"local": benchmark.run_benchmark(objects, 1, "partial", 3, tmp_path / "local", workers=2)}
     monkeypatch.setattr(benchmark, "_run_forked", None)  # the trials run on Ray or not at all
     runs["ray"] = benchmark.run_benchmark(objects, 1, "partial", 3, tmp_path / "ray", workers=2, engine="ray")
+    assert not ray.is_initialized(), "the Ray instance the run started was left running"
 
     def untimed(record):
         return {k: v for k, v in record.items() if k not in ("seconds", "planning_seconds")}
 
-    assert any(r["attempts"] for r in runs["local"]["trials"]), "no grasp executed: nothing compared"
+    assert any(r["attempts"] for r in runs["local"]["trials"]), \
+        f"no grasp executed: nothing compared ({[(r['reason'], r['planner_reason']) for r in runs['local']['trials']]})"
     assert [untimed(r) for r in runs["ray"]["trials"]] == [untimed(r) for r in runs["local"]["trials"]]
     assert runs["ray"]["summary"]["successes"] == runs["local"]["summary"]["successes"]
     assert (runs["local"]["meta"]["engine"], runs["ray"]["meta"]["engine"]) == ("local", "ray")

@@ -179,7 +179,9 @@ def run_trials(tasks, work, crashed, workers: int, progress, engine: str = "loca
     """``work(task)`` for each task, in task order: ``local``, each in a forked child process,
     ``workers`` at a time; ``ray``, on ``workers`` Ray actors (at ``address``, or a local Ray
     instance), each given ``work`` once. A task that raises, crashes its process or runs past
-    :data:`TRIAL_TIMEOUT` gets ``crashed(task, why)`` (reason ``timeout`` for the last)."""
+    :data:`TRIAL_TIMEOUT` gets ``crashed(task, why)`` (reason ``timeout`` for the last). Do not
+    run ``local`` in a process connected to Ray: children forked from it crashed (signal 11) in
+    the test suite, Ray's gRPC threads being copied half-way."""
     if engine == "local":
         if address is not None:
             raise ConfigError("an address is for the ray engine: add --engine ray")
