@@ -1,4 +1,4 @@
-"""The command line: ``normalgrasp detect | demo | fuse | view | sim | serve | warmup``.
+"""The command line: ``normalgrasp detect | demo | fuse | batch | view | sim | serve | warmup``.
 
 Every error a user can cause ends in one line on stderr and a non-zero exit code
 (``--debug`` shows the traceback); a run's outputs are written together or not at all
@@ -51,6 +51,17 @@ def _add_detect(sub):
     p.add_argument("--index", type=int, default=None, help="ROS bag input: which message of the topic, from 0 (default 0)")
     p.add_argument("--frame-id", default=None,
                    help="--format moveit: the frame of the poses (default: the bag message's frame_id without --camera-pose, else world)")
+    add_detector_arguments(p)
+    p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
+    p.add_argument("--png", default=None, help="also write a still image of the result")
+    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of a table")
+    _add_max_points(p)
+    p.set_defaults(run=run_detect)
+
+
+def add_detector_arguments(p) -> None:
+    """The options of ``detect`` that say how to read a cloud file and what to detect on it:
+    shared by ``detect`` and ``batch`` (see :func:`detector_config`)."""
     p.add_argument("--gripper", default=None, help="preset (thesis, short, franka, robotiq-2f85) or a TOML file; default thesis")
     p.add_argument("--top", type=int, default=None, help="number of grasps to keep (default 10)")
     p.add_argument("--config", default=None, help="TOML file with per-stage parameters")
@@ -68,11 +79,6 @@ def _add_detect(sub):
     p.add_argument("--per-object", action="store_true", help="keep --top grasps for each object on the table")
     p.add_argument("--no-table", action="store_true", help="the cloud has no supporting plane (object-only cloud)")
     p.add_argument("--complete", action="store_true", help="the cloud is complete (fused): orient normals outward")
-    p.add_argument("--html", default=None, help="also write an interactive 3D view (self-contained HTML)")
-    p.add_argument("--png", default=None, help="also write a still image of the result")
-    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of a table")
-    _add_max_points(p)
-    p.set_defaults(run=run_detect)
 
 
 def _add_max_points(p):
@@ -84,28 +90,13 @@ def _add_max_points(p):
                         f"{memory_needed(MAX_POINTS) / 1e9:.1f} GB at the default)")
 
 
-def run_detect(args) -> int:
+def detector_config(args):
+    """The :class:`DetectorConfig` of the options of :func:`add_detector_arguments`: ``--config``
+    with the flags given on top of it (the flags not given leave the file's values)."""
     from .config import load_config
-    from .errors import InputError
-    from .io import check_outputs, json_text, load_camera_pose, output_set, write_graspnet, write_json
-    from .pipeline import detect
-    from .untrusted import point_limit
 
     if args.top is not None and args.top < 1:
         raise _usage(f"--top must be >= 1, got {args.top}")
-    if args.viewpoint is not None and args.camera_pose is not None:
-        raise _usage("give --camera-pose (a camera-frame cloud) or --viewpoint (a world-frame cloud), not both")
-    output = args.output or f"grasps{SUFFIXES[args.format][0]}"
-    suffix = Path(output).suffix.lower()
-    if (suffix or args.format == "moveit") and suffix not in SUFFIXES[args.format]:
-        formats = ", ".join(f"{k} {' '.join(v)}" for k, v in SUFFIXES.items())
-        raise InputError(f"output '{output}': --format {args.format} writes a {' or '.join(SUFFIXES[args.format])} file, "
-                         f"not {suffix or 'one without a suffix'} (formats: {formats})")
-    if args.index is not None and args.index < 0:
-        raise _usage(f"--index must be >= 0, got {args.index}")
-    if args.frame_id is not None and args.format != "moveit":
-        raise _usage(f"--frame-id names the frame of --format moveit's poses; --format {args.format} has none")
-    check_outputs((output, args.html, args.png), (args.input, args.camera_pose, args.config, args.gripper))
     overrides = {}  # only the flags given: the rest stays as --config has it
     ranking = {**({"top_k": args.top} if args.top is not None else {}), **({"per_object": True} if args.per_object else {})}
     if ranking:
@@ -121,7 +112,35 @@ def run_detect(args) -> int:
         overrides["preprocess"] = {"table": False}
     if args.complete:
         overrides["normals"] = {"orientation": "outward"}
-    config = load_config(args.config, gripper=args.gripper, seed=args.seed, **overrides)
+    return load_config(args.config, gripper=args.gripper, seed=args.seed, **overrides)
+
+
+def check_pose_or_viewpoint(args) -> None:
+    if args.viewpoint is not None and args.camera_pose is not None:
+        raise _usage("give --camera-pose (a camera-frame cloud) or --viewpoint (a world-frame cloud), not both")
+
+
+def run_detect(args) -> int:
+    from .errors import InputError
+    from .io import check_outputs, json_text, load_camera_pose, output_set, write_graspnet, write_json
+    from .pipeline import detect
+    from .untrusted import point_limit
+
+    if args.top is not None and args.top < 1:
+        raise _usage(f"--top must be >= 1, got {args.top}")
+    check_pose_or_viewpoint(args)
+    output = args.output or f"grasps{SUFFIXES[args.format][0]}"
+    suffix = Path(output).suffix.lower()
+    if (suffix or args.format == "moveit") and suffix not in SUFFIXES[args.format]:
+        formats = ", ".join(f"{k} {' '.join(v)}" for k, v in SUFFIXES.items())
+        raise InputError(f"output '{output}': --format {args.format} writes a {' or '.join(SUFFIXES[args.format])} file, "
+                         f"not {suffix or 'one without a suffix'} (formats: {formats})")
+    if args.index is not None and args.index < 0:
+        raise _usage(f"--index must be >= 0, got {args.index}")
+    if args.frame_id is not None and args.format != "moveit":
+        raise _usage(f"--frame-id names the frame of --format moveit's poses; --format {args.format} has none")
+    check_outputs((output, args.html, args.png), (args.input, args.camera_pose, args.config, args.gripper))
+    config = detector_config(args)
     _import_open3d()
     camera2world = load_camera_pose(args.camera_pose) if args.camera_pose else None
     progress = Progress(not args.quiet)
@@ -273,6 +292,18 @@ def run_fuse(args) -> int:
     return 0
 
 
+def _add_batch(sub):
+    from . import batch
+
+    p = sub.add_parser("batch", help="label many inputs: a result file each, a summary, resumable",
+                       description="Detect grasps on many inputs (files, folders, globs, .csv manifests) with the "
+                                   "options of 'detect': one result file per input in OUTPUT, a summary table, a "
+                                   "progress bar. A rerun skips the inputs already done. Exit code 0 when every input "
+                                   f"gave a result, {batch.EXIT_FAILED} + n (n at most 100) when n inputs failed.")
+    batch.add_arguments(p)
+    p.set_defaults(run=batch.run)
+
+
 def _add_warmup(sub):
     p = sub.add_parser("warmup", help="compile the numba kernels once, into numba's cache (scripts/setup.sh runs it)",
                        description="Run every compiled kernel once on synthetic scenes, so that the first detect "
@@ -349,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_detect(sub)
     _add_demo(sub)
     _add_fuse(sub)
+    _add_batch(sub)
     _add_plugin(sub, "view", "normalgrasp.viz.cli", "viz", "view grasps.json as an interactive HTML page or a PNG")
     _add_plugin(sub, "sim", "normalgrasp.sim.cli", "sim", "execute grasps in MuJoCo and measure success")
     _add_plugin(sub, "serve", "normalgrasp.serve", "serve", "serve grasp detection over HTTP (FastAPI), warm, for a robot")

@@ -549,13 +549,14 @@ def _folders_locked(folders):
             os.close(fd)  # closing releases the lock
 
 
-def json_text(result) -> str:
-    """``result.to_dict()`` as JSON text (schema ``normalgrasp.grasps/1``). A NaN or inf is not
+def json_text(result, timing: bool = True) -> str:
+    """``result.to_dict()`` as JSON text (schema ``normalgrasp.grasps/1``; with ``timing=False``
+    its seconds are null, so the same input and seed give the same text). A NaN or inf is not
     JSON: it is refused as the internal error it would be, in one line, before anything is written."""
     from .errors import NormalGraspError
 
     try:
-        return json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n"
+        return json.dumps(result.to_dict(timing=timing), indent=1, allow_nan=False) + "\n"
     except ValueError as exc:
         raise NormalGraspError(f"internal error: the result holds a value JSON cannot hold ({exc}); "
                                "nothing was written; please report it with the input") from None
@@ -569,5 +570,16 @@ def write_json(result, path) -> None:
 
 def write_graspnet(result, path) -> None:
     """Write a GraspNet-1Billion ``GraspGroup`` array ``(n, 17)`` as .npy."""
-    array = result.to_graspnet()
-    write_atomic(path, lambda f: np.save(f, array))
+    data = result_bytes(result, "graspnet")
+    write_atomic(path, lambda f: f.write(data))
+
+
+def result_bytes(result, fmt: str = "json", timing: bool = True) -> bytes:
+    """The bytes of a result file: ``json`` (:func:`json_text`) or ``graspnet`` (.npy)."""
+    if fmt == "graspnet":
+        import io
+
+        buffer = io.BytesIO()
+        np.save(buffer, result.to_graspnet())
+        return buffer.getvalue()
+    return json_text(result, timing).encode()

@@ -476,6 +476,20 @@ def _result(cloud: Cloud, scene: Scene, config: DetectorConfig, report: _Report,
                        warnings=report.warnings)
 
 
+def detect_file(path, config: DetectorConfig | None = None, *, units: str = "m", camera2world=None, intrinsics=None,
+                viewpoint_world=None, progress=None) -> "tuple[Cloud, GraspResult]":
+    """Read a cloud file (:func:`normalgrasp.io.load_cloud`, which takes ``units``,
+    ``camera2world``, ``intrinsics`` and ``viewpoint_world``) and :func:`detect` on it; the load
+    stage's seconds include reading the file."""
+    t0 = time.perf_counter()
+    cloud = load_cloud(path, units=units, camera2world=camera2world, intrinsics=intrinsics,
+                       viewpoint_world=viewpoint_world)
+    load_seconds = time.perf_counter() - t0
+    result = detect(cloud, config=config, progress=progress)
+    result.report[0]["seconds"] = round(result.report[0]["seconds"] + load_seconds, 6)
+    return cloud, result
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v)
     return v / n if n > 0 else np.array([0.0, 0.0, 1.0])

@@ -212,12 +212,14 @@ def run_scene(assets: list, seed, planner: str = "normalgrasp", params: SimParam
 
 def run_clutter(objects_dir, scenes: int = 10, seed: int = 0, out_dir="results_clutter", planner: str = "normalgrasp",
                 workers: int = 2, objects=None, params: SimParams = SimParams(), sensor: SensorParams = SensorParams(),
-                clutter: ClutterParams = ClutterParams(), config: DetectorConfig | None = None, progress=None) -> dict:
+                clutter: ClutterParams = ClutterParams(), config: DetectorConfig | None = None, progress=None,
+                engine: str = "local", address: "str | None" = None) -> dict:
     """Run ``scenes`` clutter scenes in worker processes (one scene per process, from
     ``SeedSequence([seed, scene index])``) and write ``results.json`` and ``report.md`` to ``out_dir``.
 
     objects : optional list of object folder names to draw from (default: all in ``objects_dir``).
     progress : optional callable ``(done, total, record)`` called after each scene.
+    engine, address : where the scenes run (:func:`normalgrasp.sim.benchmark.run_trials`).
     """
     if scenes < 1:
         raise ConfigError(f"scenes must be >= 1, got {scenes}")
@@ -233,7 +235,8 @@ def run_clutter(objects_dir, scenes: int = 10, seed: int = 0, out_dir="results_c
     assets, records, meta = run_episodes(
         objects_dir, lambda assets: list(range(scenes)), episode, crashed, planner=planner, workers=workers, seed=seed,
         objects=objects, params=params, sensor=sensor, config=config, progress=progress, mode="clutter",
-        run={"scenes": scenes}, tables={"clutter": _plain(clutter)})
+        run={"scenes": scenes}, tables={"clutter": _plain(clutter)}, engine=engine,
+        address=address)
     results = {"schema": "normalgrasp.sim.clutter/1", "meta": meta, "summary": summarise_clutter(records), "scenes": records}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
