@@ -293,7 +293,9 @@ def run_fuse(args) -> int:
 
 
 def _add_batch(sub):
-    from . import batch
+    import importlib
+
+    batch = importlib.import_module(".batch", __package__)  # loaded by name, as the plugins are: it takes detect's options from here
 
     p = sub.add_parser("batch", help="label many inputs: a result file each, a summary, resumable",
                        description="Detect grasps on many inputs (files, folders, globs, .csv manifests) with the "
