@@ -72,12 +72,7 @@ def test_plane_alone_gives_no_grasp_and_says_why():
     assert "no object" in result.reason and "table" in result.reason
 
 
-# The box of box_on_table is every face of it, given as one view: with the footprint grown by the
-# silhouette pixels a camera loses (completion.edge_pixels), the half-turned copy lands beyond the
-# seen faces, and which of its points the view bins (completion.FreeSpace, binned about a basis
-# fixed to the world axes) call hidden changes with the frame. These tests check the rest of the
-# pipeline, so they keep the footprint as seen (edge_pixels = 0, completion then adds nothing).
-AS_SEEN = {"edge_pixels": 0.0}
+
 
 
 def box_and_moved_copy(rng):
@@ -94,8 +89,7 @@ def box_and_moved_copy(rng):
 def test_rigid_motion_moves_the_grasps(rng, sampling):
     cloud, T, moved = box_and_moved_copy(rng)
     # without the robustness stage the ranking is exact
-    config = DetectorConfig().replace(sampling=sampling, robustness={"perturbations": 0}, ranking={"spread_radius": 0.0},
-                                      completion=AS_SEEN)
+    config = DetectorConfig().replace(sampling=sampling, robustness={"perturbations": 0}, ranking={"spread_radius": 0.0})
     a = detect(*cloud, config, viewpoint_world=VIEW)
     b = detect(*moved, config, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
     assert len(a) == len(b) == 10
@@ -105,13 +99,15 @@ def test_rigid_motion_moves_the_grasps(rng, sampling):
 
 
 def test_rigid_motion_moves_the_robust_grasps(rng):
-    # the plane's last digits move a few perturbed pads across a point: robust scores agree to 1%
+    # the hidden space's bins follow the table's vertical, the guessed sides' cells the camera:
+    # the whole detector, perturbations and guesses included, moves with the scene
     cloud, T, moved = box_and_moved_copy(rng)
-    config = DetectorConfig().replace(completion=AS_SEEN)
+    config = DetectorConfig()
     a = detect(*cloud, config, viewpoint_world=VIEW)
     b = detect(*moved, config, viewpoint_world=T[:3, :3] @ VIEW + T[:3, 3])
-    assert np.allclose(a.robust_scores[:3], b.robust_scores[:3], atol=0.01)
-    assert np.allclose((T @ a.grasps2world[0])[:3, 3], b.grasps2world[0, :3, 3], atol=1e-3)
+    assert len(a) == len(b) == 10
+    assert np.allclose(a.robust_scores, b.robust_scores, atol=1e-6)
+    assert np.allclose(T @ a.grasps2world, b.grasps2world, atol=1e-3)
 
 
 def test_box_wider_than_opening_has_no_grasp_across_that_axis():
@@ -411,8 +407,7 @@ def test_the_scale_check_runs_on_the_region_of_interest_not_on_what_it_crops_awa
     cluttered = np.concatenate([points, wall]), np.concatenate([normals, np.tile([1.0, 0.0, 0.0], (len(wall), 1))])
     with pytest.raises(InputError, match="spans 6 m"):  # without a region of interest the wall is part of the input
         detect(*cluttered, viewpoint_world=VIEW)
-    config = DetectorConfig().replace(preprocess={"roi_min": (-0.3, -0.3, -0.1), "roi_max": (0.3, 0.3, 0.4)},
-                                      completion=AS_SEEN)  # the view bins' axis also sees the wall
+    config = DetectorConfig().replace(preprocess={"roi_min": (-0.3, -0.3, -0.1), "roi_max": (0.3, 0.3, 0.4)})
     result = detect(*cluttered, config, viewpoint_world=VIEW)
     alone = detect(points, normals, config, viewpoint_world=VIEW)
     assert len(result) == len(alone) == 10

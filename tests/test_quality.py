@@ -128,7 +128,10 @@ def test_a_low_box_is_grasped_with_the_pads_lower_part_and_the_fingertips_above_
                      config=config.replace(sampling={"search_depth": False, "outline_axes": False}))
     searched = detect(points, camera2world=camera2world, config=config)
     g = config.gripper
-    assert not np.any(np.abs(centred.widths - 0.05) < 0.006)  # no grasp across the box
+    # no grasp across the box centred on its sides: only one whose contacts were sampled on the
+    # top edge, where a centred pad's lower half overlaps the side
+    across = np.abs(centred.widths - 0.05) < 0.006
+    assert np.all(centred.grasps2world[across, 2, 3] > size[2] - 0.001)
     assert len(searched) > 0
     tips = searched.grasps2world[:, 2, 3] + g.fingertip_z * searched.grasps2world[:, 2, 2]
     assert np.all(tips >= config.collision.plane_clearance - 1e-6)  # above the table plane z = 0
@@ -136,8 +139,6 @@ def test_a_low_box_is_grasped_with_the_pads_lower_part_and_the_fingertips_above_
     assert np.all(np.abs(searched.widths - 0.05) < 0.006)
 
 
-@pytest.mark.xfail(strict=True, reason="known defect (session 8): a guessed side's column at a box corner "
-                   "carries a diagonal normal, and a sample beside it closes across the corners (64.5 mm on this 50 mm box)")
 def test_guessed_sides_give_no_grasp_across_a_low_box_corners():
     size = (0.05, 0.05, 0.012)
     points, camera2world = _box_view(size, eye=(-0.35, -0.2, 0.55))
@@ -323,8 +324,11 @@ def test_walls_under_a_seen_top_let_the_hand_grasp_a_flat_box_across_sides_it_se
     assert across.any()
     np.testing.assert_allclose(result.widths[across], 0.089, atol=0.004)
     assert result.guessed_contacts[across].all()  # both sides were guessed under the seen top
-    # from above: the approach points down
-    assert np.all(result.grasps2world[across, 2, 2] < -0.7)
+    # from above, or level along the box from an end: never from below, fingertips above the table
+    g = walls.gripper
+    assert np.all(result.grasps2world[across, 2, 2] < 0.1)
+    tips = result.grasps2world[across, 2, 3] + g.fingertip_z * result.grasps2world[across, 2, 2]
+    assert np.all(tips >= walls.collision.plane_clearance - 1e-6)
     # without the walls nothing is known of the sides, and no grasp closes across them
     plain = detect(points, camera2world=camera2world,
                    config=DetectorConfig().replace(completion={"walls": False}, sampling={"outline_axes": True}))

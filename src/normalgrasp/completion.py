@@ -192,10 +192,9 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     order = np.argsort(flat, kind="stable")
     sorted_flat = flat[order]
     steps = [(1, 0), (-1, 0), (0, 1), (0, -1)]
-    rings = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1) if a or b]
-    for di, dj in steps:
-        beside = ~occupied[cells[:, 0] + di, cells[:, 1] + dj]
-        edge = cells[beside]
+    sides = [cells[~occupied[cells[:, 0] + di, cells[:, 1] + dj]] for di, dj in steps]
+    outline = np.unique(np.concatenate(sides), axis=0)
+    for (di, dj), edge in zip(steps, sides):
         if not len(edge):
             continue
         ids = edge[:, 0] * dims[1] + edge[:, 1]
@@ -204,11 +203,7 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
         sign = di or dj
         starts = np.searchsorted(sorted_flat, ids)
         ends = np.searchsorted(sorted_flat, ids, side="right")
-        normal_2d = np.zeros((len(edge), 2))
-        for a, b in rings:  # away from the empty cells around it: a box's face normal, a can's radius
-            empty = ~occupied[edge[:, 0] + a, edge[:, 1] + b]
-            normal_2d += empty[:, None] * np.array([a, b], float) / np.hypot(a, b)
-        normal_2d /= np.maximum(np.linalg.norm(normal_2d, axis=1, keepdims=True), 1e-12)
+        normal_2d = _outline_normals(edge, outline, np.array([di, dj], float))
         for c in range(len(edge)):
             members = order[starts[c]:ends[c]]
             at = uv[members].mean(axis=0)
@@ -223,6 +218,38 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     if not out_p:
         return np.zeros((0, 3)), np.zeros((0, 3))
     return np.concatenate(out_p), np.concatenate(out_n)
+
+
+OUTLINE_RADIUS = 3  # cells, the reach of the line fitted to an outline to give its sides' normals
+
+
+def _outline_normals(edge, outline, side):
+    """Horizontal outward normals ``(m, 2)`` of the footprint's edge cells ``edge (m, 2)`` on the
+    side ``side`` (a unit step between cells): across the line through the edge cells of the same
+    side within OUTLINE_RADIUS cells, where there are at least three; else across the line
+    through every cell of the footprint's ``outline (k, 2)`` there; oriented towards ``side``.
+    A box's side keeps its face normal up to the corner (the corner's other side is another
+    face: a pad there meets an edge, not a face), a can's outline gets its radius (a staircase
+    of cells, of whichever side, follows the circle)."""
+    from scipy.spatial import cKDTree
+
+    normals = np.tile(side, (len(edge), 1))
+    same, every = cKDTree(edge), cKDTree(outline)
+    for c, near in enumerate(same.query_ball_point(edge, OUTLINE_RADIUS)):
+        if len(near) < 3:
+            near = every.query_ball_point(edge[c], OUTLINE_RADIUS)
+            pts = outline[near]
+        else:
+            pts = edge[near]
+        if len(pts) < 3:
+            continue
+        d = pts - pts.mean(axis=0)
+        _, vectors = np.linalg.eigh(d.T @ d)
+        n = vectors[:, 0]  # across the line: the least spread direction
+        if abs(n @ side) < 1e-9:
+            continue  # the cells run along the side: no line across it to trust
+        normals[c] = n if n @ side > 0 else -n
+    return normals
 
 
 def _drop_seen(seen_world, guessed_world, keep, radius: float) -> None:
@@ -256,13 +283,21 @@ class FreeSpace:
     them. Rays are binned by direction (``angular_bin`` rad) and each bin keeps its nearest
     observed range."""
 
-    def __init__(self, camera_world, observed_world, params: CompletionParams):
+    def __init__(self, camera_world, observed_world, params: CompletionParams, up_world=None, centre_world=None):
         from .frames import perpendicular_basis
 
         self.camera, self.params = camera_world, params
-        axis = observed_world.mean(axis=0) - camera_world
+        # the bins' axis: towards ``centre_world`` (the region of interest's), else every point's mean
+        axis = (observed_world.mean(axis=0) if centre_world is None else np.asarray(centre_world, float)) - camera_world
         self.axis = axis / np.linalg.norm(axis)
-        self.a, self.b = (v[0] for v in perpendicular_basis(self.axis[None, :]))
+        # the bins' rows follow the table's vertical (``up_world``) where there is one, so that
+        # moving the scene and the camera together moves the bins with them
+        a = None if up_world is None else np.asarray(up_world, float) - (np.asarray(up_world, float) @ self.axis) * self.axis
+        if a is None or np.linalg.norm(a) < 1e-3:
+            self.a, self.b = (v[0] for v in perpendicular_basis(self.axis[None, :]))
+        else:
+            self.a = a / np.linalg.norm(a)
+            self.b = np.cross(self.axis, self.a)
         i, j, ranges = self._bins(observed_world)
         self.i0, self.j0 = int(i.min()), int(j.min())
         self.shape = (int(i.max()) - self.i0 + 1, int(j.max()) - self.j0 + 1)

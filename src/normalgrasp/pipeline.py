@@ -293,7 +293,10 @@ def _segmentation(scene: Scene, surface: Surface, config: DetectorConfig, report
 def _completion(cloud: Cloud, scene: Scene, surface: Surface, config: DetectorConfig, report: _Report) -> Surface:
     params = config.completion
     single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
-    free_space = FreeSpace(cloud.camera_position_world, cloud.points_world, params) if single_view else None
+    up_world = None if scene.plane is None else scene.plane.normal
+    free_space = (FreeSpace(cloud.camera_position_world, cloud.points_world, params, up_world,
+                            surface.points_world.mean(axis=0) if len(surface.points_world) else None)
+                  if single_view else None)
     pitch = 0.0
     if free_space is not None and scene.neighbour_distances is not None and scene.neighbour_distances.shape[1] > 1:
         pitch = angular_pitch(surface.points_world, scene.neighbour_distances[:, 1], cloud.camera_position_world)
