@@ -5,7 +5,8 @@ A candidate is rejected when more than ``max_points`` cloud points lie inside
 * the palm, extended back along the approach axis by ``approach_distance`` (the hand comes
   in from there),
 * either finger, swept from its open position (opening = contact width + clearance) in to
-  its contact (so nothing stands between a finger and its contact, above or beside the pad),
+  its contact (so nothing stands between a finger and its contact, above or beside the pad:
+  the pad touches first),
 
 or when any of those boxes dips below the table plane plus its clearance: the table's
 points were removed, so the plane stands in for them (the thesis's plate grasps that went
@@ -56,8 +57,14 @@ class CollisionParams:
     """max_points : points tolerated inside the hand (thesis: 3).
     approach_distance : how far behind the palm the approach path is kept clear, m.
     plane_clearance : how far above the table plane every box must stay, m.
-    contact_tolerance : a point closer than this (m) to a pad's contact, along the closing axis,
-    is a contact, not an obstacle.
+    contact_tolerance : a point hidden less than this (m) behind a seen surface is on it, not
+    behind it (the far pad's occlusion test).
+    sweep_tolerance : how far (m) outside a pad's contact, along the closing axis, a point in the
+    finger's swept footprint may lie and not count as an obstacle. 0 (the default): the pad
+    touches first. The finger body behind the pad is flush with the pad's face, so a point
+    beside or behind the pad that lies outside the contact is struck by the finger before the
+    pad reaches its contact: the hand then holds the object on its finger body, if at all. The
+    thesis preset keeps 2 mm (sessions 1-8).
     exhaustive : check every candidate (True), or only as many, best first, as ranking needs.
     approach_axis, approach_cone : keep only grasps whose approach direction (the way the hand
     moves) is within ``approach_cone`` rad of ``approach_axis`` (world frame), e.g. (0, 0, -1)
@@ -79,6 +86,7 @@ class CollisionParams:
     approach_distance: float = 0.10
     plane_clearance: float = 0.003
     contact_tolerance: float = 0.002
+    sweep_tolerance: float = 0.0
     exhaustive: bool = False
     approach_axis: "tuple | None" = None
     approach_cone: float = 3.1416
@@ -93,8 +101,8 @@ class CollisionParams:
 
         if self.max_points < 0:
             raise ConfigError(f"collision.max_points must be >= 0, got {self.max_points}")
-        for name in ("approach_distance", "contact_tolerance", "plane_clearance", "palm_margin", "finger_margin",
-                     "pad_back_margin"):
+        for name in ("approach_distance", "contact_tolerance", "sweep_tolerance", "plane_clearance", "palm_margin",
+                     "finger_margin", "pad_back_margin"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"collision.{name} must be >= 0 m, got {getattr(self, name)}")
         if self.approach_axis is not None:

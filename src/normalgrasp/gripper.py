@@ -238,7 +238,7 @@ class Hand:
     origin between the pads at the pads' centre).
 
     ``params`` below is the collision stage's :class:`~normalgrasp.collision.CollisionParams`
-    (its ``approach_distance``, ``contact_tolerance``, margins and ``plane_clearance``).
+    (its ``approach_distance``, ``sweep_tolerance``, margins and ``plane_clearance``).
     """
 
     gripper: GripperGeometry
@@ -273,7 +273,7 @@ class Hand:
         ``openings (n,)``, the contacts' midpoint ``offsets (n,)`` (m, default 0) short of the grasp
         centre along the closing axis (the centre lies that far towards the right pad,
         :func:`~normalgrasp.contacts.centre_offset`): the palm extended back along the approach by ``approach_distance``, and
-        each finger (body and pad) swept from its open position in to ``contact_tolerance`` short
+        each finger (body and pad) swept from its open position in to ``sweep_tolerance`` short
         of its contact, from the fingertips back to the palm. ``margins``: grown by the clearance
         margins, the palm by ``palm_margin`` all round, the fingers by ``finger_margin`` beside (y)
         and ahead of them (z, the fingertips) and by ``pad_back_margin`` behind the pads (outward
@@ -292,7 +292,7 @@ class Hand:
         offsets = np.zeros(n) if offsets is None else np.asarray(offsets, dtype=float)
         finger_z = 0.5 * (0.5 * ph + front)
         for box, sign in ((1, -1.0), (2, 1.0)):  # left, right: the contact lies 0.5 w - sign offset from the centre
-            inner = 0.5 * widths - sign * offsets + params.contact_tolerance
+            inner = 0.5 * widths - sign * offsets + params.sweep_tolerance
             centres[:, box] = np.stack([sign * 0.5 * (outer + inner), np.zeros(n), np.full(n, finger_z)], axis=1)
             halves[:, box] = np.stack([0.5 * (outer - inner), np.full(n, 0.5 * max(g.finger_depth, g.pad_width)),
                                        np.full(n, 0.5 * (0.5 * ph - front))], axis=1)
@@ -311,7 +311,7 @@ class Hand:
         """Centres and half sizes ``(n, 3, 3)`` of the hand on its way in: the checked volumes
         without margins with both fingers held open at ``openings (n,)``."""
         openings = np.asarray(openings, dtype=float)
-        return self.checked(openings - 2 * params.contact_tolerance, openings, params, margins=False)
+        return self.checked(openings - 2 * params.sweep_tolerance, openings, params, margins=False)
 
     @staticmethod
     def plane_clearances(params) -> np.ndarray:

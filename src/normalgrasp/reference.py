@@ -70,7 +70,7 @@ def collision_volumes(gripper, width: float, opening: float, params, margins: bo
     * ``palm``: the palm and the path behind it the hand comes in along, ``approach_distance``
       back (departure 4);
     * ``finger_left``, ``finger_right``: the finger (body and pad, one box holding both) swept
-      from the open hand in to the contact, whose inner face stops ``contact_tolerance`` outside
+      from the open hand in to the contact, whose inner face stops ``sweep_tolerance`` outside
       the contact (points there are the contact, not an obstacle);
     * with ``margins`` (departure 14): the palm grown by ``palm_margin`` on every side (it
       keeps that clearance from every point, ``CollisionParams``); each finger grown by
@@ -85,9 +85,9 @@ def collision_volumes(gripper, width: float, opening: float, params, margins: bo
         lo, hi = hull(open_hand[f"pad_{side}"], open_hand[f"finger_{side}"], closed[f"pad_{side}"], closed[f"finger_{side}"])
         contact = sign * 0.5 * width - offset  # this pad's contact on the closing axis
         if sign > 0:
-            lo[0] = contact + params.contact_tolerance
+            lo[0] = contact + params.sweep_tolerance
         else:
-            hi[0] = contact - params.contact_tolerance
+            hi[0] = contact - params.sweep_tolerance
         volumes[f"finger_{side}"] = (lo, hi)
     if margins:
         m = params.palm_margin
