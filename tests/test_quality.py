@@ -225,19 +225,24 @@ def test_ranking_by_confidence_orders_by_the_calibrated_success_rate():
 
 def test_a_palm_sweeping_through_the_shadow_behind_a_box_is_rejected():
     from normalgrasp.collision import palm_occluded
-    from normalgrasp.completion import CompletionParams, FreeSpace
     from normalgrasp.io import make_cloud
+    from normalgrasp.pipeline import view_free_space
+    from normalgrasp.preprocess import preprocess
 
     points, camera2world = _box_view()  # the camera sees the -x face and the top of a 5 x 7 x 10 cm box
     cloud = make_cloud(points, camera2world=camera2world)
-    seen = FreeSpace(cloud.camera_position_world, cloud.points_world, CompletionParams())
+    defaults = DetectorConfig()
+    scene = preprocess(cloud.points_world, cloud.camera_position_world, defaults.preprocess, defaults.seed)
+    seen = view_free_space(cloud, scene, defaults.completion)  # the detector's own view of the free space
     g, p = GripperGeometry(), CollisionParams()
     top_down = grasps2world_from_axes(np.array([[0.0, 0.0, 0.08]]), np.array([[0.0, 1.0, 0.0]]), np.array([[0.0, 0.0, -1.0]]))
     from_behind = grasps2world_from_axes(np.array([[0.0, 0.0, 0.05]]), np.array([[0.0, 1.0, 0.0]]), np.array([[-1.0, 0.0, 0.0]]))
     assert palm_occluded(top_down, g, seen, p)[0] == 0.0  # above the top face: space the camera saw to be empty
     assert palm_occluded(from_behind, g, seen, p)[0] > 0.05  # its middle behind the box, below the line of sight over it
     # every grasp detect returns keeps its palm out of hidden space; without the check some do not
-    config = DetectorConfig().replace(ranking={"top_k": 30})
+    # (the fingers tolerate points 2 mm outside their contacts, as before departure 30: on this box
+    # the pad-first rule also removes the grasps from behind that this check is about)
+    config = DetectorConfig().replace(ranking={"top_k": 30}, collision={"sweep_tolerance": 0.002})
     result = detect(points, camera2world=camera2world, config=config)
     assert len(result) and np.all(palm_occluded(result.grasps2world, g, seen, p) == 0.0)
     unchecked = detect(points, camera2world=camera2world, config=config.replace(collision={"palm_max_occluded": 1.0}))
@@ -281,14 +286,14 @@ def test_a_guessed_far_contact_gets_the_room_it_needs_and_the_seen_one_keeps_its
     assert np.all(cands.rooms() >= required_rooms(cands.guessed, params))
     # the grasp centre: the sample is the left contact at x = 0, the right one at 91 mm
     assert 1000 * cands.poses()[0, 0, 3] == pytest.approx(45.5 + offset_mm)
-    # the swept fingers stop contact_tolerance short of their own contact, wherever the centre is
+    # the swept fingers stop sweep_tolerance short of their own contact, wherever the centre is
     p = CollisionParams()
     centres, halves = hand_boxes(g, cands.widths, cands.openings, p, margins=False, offsets=cands.offset)
     centre_x = cands.poses()[0, 0, 3]
     left_inner = centre_x + centres[0, 1, 0] + halves[0, 1, 0]
     right_inner = centre_x + centres[0, 2, 0] - halves[0, 2, 0]
-    assert left_inner == pytest.approx(0.0 - p.contact_tolerance)
-    assert right_inner == pytest.approx(0.091 + p.contact_tolerance)
+    assert left_inner == pytest.approx(0.0 - p.sweep_tolerance)
+    assert right_inner == pytest.approx(0.091 + p.sweep_tolerance)
     assert centre_x + centres[0, 1, 0] - halves[0, 1, 0] == pytest.approx(centre_x - 0.05 - g.finger_thickness)
 
 

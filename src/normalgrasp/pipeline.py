@@ -290,13 +290,19 @@ def _segmentation(scene: Scene, surface: Surface, config: DetectorConfig, report
     return dataclasses.replace(surface, object_ids=object_ids)
 
 
+def view_free_space(cloud: Cloud, scene: Scene, params) -> FreeSpace:
+    """What the single view ``cloud`` saw (:class:`~normalgrasp.completion.FreeSpace`), its view
+    bins laid out about the line of sight to the preprocessed ``scene``'s objects and the table's
+    vertical: moving the scene and the camera together moves the bins with them."""
+    up_world = None if scene.plane is None else scene.plane.normal
+    centre_world = scene.points_world.mean(axis=0) if len(scene.points_world) else None
+    return FreeSpace(cloud.camera_position_world, cloud.points_world, params, up_world, centre_world)
+
+
 def _completion(cloud: Cloud, scene: Scene, surface: Surface, config: DetectorConfig, report: _Report) -> Surface:
     params = config.completion
     single_view = config.normals.orientation == "camera"  # a complete cloud has no hidden side to guess
-    up_world = None if scene.plane is None else scene.plane.normal
-    free_space = (FreeSpace(cloud.camera_position_world, cloud.points_world, params, up_world,
-                            surface.points_world.mean(axis=0) if len(surface.points_world) else None)
-                  if single_view else None)
+    free_space = view_free_space(cloud, scene, params) if single_view else None
     pitch = 0.0
     if free_space is not None and scene.neighbour_distances is not None and scene.neighbour_distances.shape[1] > 1:
         pitch = angular_pitch(surface.points_world, scene.neighbour_distances[:, 1], cloud.camera_position_world)
