@@ -60,8 +60,9 @@ class CollisionParams:
     contact_tolerance : a point hidden less than this (m) behind a seen surface is on it, not
     behind it (the far pad's occlusion test).
     sweep_tolerance : how far (m) outside a pad's contact, along the closing axis, a point in the
-    finger's swept footprint may lie and not count as an obstacle. The default, 0.5 mm (what a
-    pad's rubber gives under the grip), makes the pad touch first: the finger body behind the
+    finger's swept footprint may lie and not count as an obstacle. The default, 1 mm (one to
+    two standard deviations of a depth camera's noise at grasping range: the benchmark's sensor
+    has 1.5 mm at 1 m, falling with the square of the range), makes the pad touch first: the finger body behind the
     pad is flush with the pad's face, so a point behind or beside the pad that lies farther out
     than the contact is struck by the finger before the pad reaches its contact, and the hand
     then holds the object on its finger body, if at all. It also keeps the contact's own points,
@@ -88,7 +89,7 @@ class CollisionParams:
     approach_distance: float = 0.10
     plane_clearance: float = 0.003
     contact_tolerance: float = 0.002
-    sweep_tolerance: float = 0.0005
+    sweep_tolerance: float = 0.001
     exhaustive: bool = False
     approach_axis: "tuple | None" = None
     approach_cone: float = 3.1416
