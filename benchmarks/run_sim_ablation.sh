@@ -19,11 +19,12 @@
 #   partial_tolerant            the default under the tolerant contact rule (sessions 1-4)
 #   partial_thesis_cone (opt-in)  the thesis method + an approach cone: configs/thesis_cone.toml
 #   partial_all (opt-in)          the default + the approach cone: configs/all.toml
+#   partial_pad_first (opt-in)    the fingers' sweep tolerance 1 mm instead of 2: configs/pad_first.toml
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-results}
 grippers=${GRIPPERS:-thesis short}
-ablations="no_margins no_hidden no_palm_hidden no_depth_search no_robustness no_spread no_guess_discount no_walls no_pad_first"
+ablations="no_margins no_hidden no_palm_hidden no_depth_search no_robustness no_spread no_guess_discount no_walls"
 all_runs="partial_default complete multiview random partial_thesis partial_attempts3"
 for a in $ablations; do all_runs="$all_runs partial_$a"; done
 all_runs="$all_runs partial_tolerant"
@@ -38,7 +39,7 @@ flags() {  # the `normalgrasp sim` flags of run $1; fails for an unknown run or 
     partial_thesis) echo --mode partial --config thesis ;;
     partial_attempts3) echo --mode partial --attempts 3 ;;
     partial_tolerant) echo --mode partial --contact-rule tolerant ;;
-    partial_no_*|partial_thesis_cone|partial_all)
+    partial_no_*|partial_thesis_cone|partial_all|partial_pad_first)
       config=benchmarks/configs/${1#partial_}.toml
       [[ -f $config ]] || return 1
       echo --mode partial --config "$config" ;;
@@ -47,7 +48,7 @@ flags() {  # the `normalgrasp sim` flags of run $1; fails for an unknown run or 
 }
 
 for name in $runs; do  # every run and gripper checked before the first run starts
-  flags "$name" >/dev/null || { echo "unknown run '$name' (known: $all_runs partial_thesis_cone partial_all)" >&2; exit 2; }
+  flags "$name" >/dev/null || { echo "unknown run '$name' (known: $all_runs partial_thesis_cone partial_all partial_pad_first)" >&2; exit 2; }
 done
 for gripper in $grippers; do
   python - "$gripper" <<'EOF' || exit 2

@@ -37,14 +37,14 @@ def test_the_five_boxes_at_a_known_opening():
 
 def test_checked_volumes_with_margins_at_a_known_grasp():
     """Contacts 50 mm apart, opened to 70 mm, default margins (palm 5 mm, fingers 3 mm, behind the
-    pads 3 mm), 1 mm sweep tolerance, the palm's path 10 cm back along the approach."""
+    pads 3 mm), 2 mm sweep tolerance, the palm's path 10 cm back along the approach."""
     p = CollisionParams()
     centres, halves = Hand(THESIS).checked(np.array([0.05]), np.array([0.07]), p)
     palm_c, palm_h = centres[0, 0], halves[0, 0]
     np.testing.assert_allclose(palm_c, [0, 0, -0.05625 - 0.09], atol=1e-15)
     np.testing.assert_allclose(palm_h, [0.105 + 0.005, 0.02 + 0.005, 0.09 + 0.005], atol=1e-15)
     right_c, right_h = centres[0, 2], halves[0, 2]
-    np.testing.assert_allclose(right_c - right_h, [0.026, -0.0175 / 2 - 0.003, -0.05625], atol=1e-12)  # inner face at contact + 1 mm
+    np.testing.assert_allclose(right_c - right_h, [0.027, -0.0175 / 2 - 0.003, -0.05625], atol=1e-12)  # inner face at contact + 2 mm
     np.testing.assert_allclose(right_c + right_h, [0.0425 + 0.003, 0.0175 / 2 + 0.003, 0.00875 + 0.003], atol=1e-12)
     np.testing.assert_allclose(centres[0, 1] * [-1, 1, 1], right_c, atol=1e-15)  # the left finger mirrors it
     bare_c, bare_h = Hand(THESIS).checked(np.array([0.05]), np.array([0.07]), p, margins=False)

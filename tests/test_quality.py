@@ -240,9 +240,7 @@ def test_a_palm_sweeping_through_the_shadow_behind_a_box_is_rejected():
     assert palm_occluded(top_down, g, seen, p)[0] == 0.0  # above the top face: space the camera saw to be empty
     assert palm_occluded(from_behind, g, seen, p)[0] > 0.05  # its middle behind the box, below the line of sight over it
     # every grasp detect returns keeps its palm out of hidden space; without the check some do not
-    # (the fingers tolerate points 2 mm outside their contacts, as before departure 30: on this box
-    # the pad-first rule also removes the grasps from behind that this check is about)
-    config = DetectorConfig().replace(ranking={"top_k": 30}, collision={"sweep_tolerance": 0.002})
+    config = DetectorConfig().replace(ranking={"top_k": 30})
     result = detect(points, camera2world=camera2world, config=config)
     assert len(result) and np.all(palm_occluded(result.grasps2world, g, seen, p) == 0.0)
     unchecked = detect(points, camera2world=camera2world, config=config.replace(collision={"palm_max_occluded": 1.0}))

@@ -91,13 +91,13 @@ def test_the_five_boxes_of_the_thesis_gripper_and_production_agrees():
 
 def test_the_collision_volumes_of_the_thesis_gripper_by_hand():
     """Width 5 cm, opening 7 cm, the default margins (5 mm palm, 3 mm finger and pad back),
-    1 mm sweep tolerance, 10 cm approach: numbers worked out from the dimensions."""
+    2 mm sweep tolerance, 10 cm approach: numbers worked out from the dimensions."""
     g, p = GripperGeometry(), CollisionParams()
     want = {
-        # from the contact + 1 mm (26 mm) out to the open finger's back (42.5 mm) + 3 mm; 3 mm beside
+        # from the contact + 2 mm (27 mm) out to the open finger's back (42.5 mm) + 3 mm; 3 mm beside
         # the 17.5 mm finger, from the palm's face (-56.25 mm) to the fingertip (8.75 mm) + 3 mm
-        "finger_right": ([0.026, -0.01175, -0.05625], [0.0455, 0.01175, 0.01175]),
-        "finger_left": ([-0.0455, -0.01175, -0.05625], [-0.026, 0.01175, 0.01175]),
+        "finger_right": ([0.027, -0.01175, -0.05625], [0.0455, 0.01175, 0.01175]),
+        "finger_left": ([-0.0455, -0.01175, -0.05625], [-0.027, 0.01175, 0.01175]),
         # the 21 x 4 x 8 cm palm extended 10 cm back, grown by 5 mm
         "palm": ([-0.110, -0.025, -0.24125], [0.110, 0.025, -0.05125]),
     }
@@ -109,7 +109,7 @@ def test_the_collision_volumes_of_the_thesis_gripper_by_hand():
         assert_allclose(lo[0, b], want[name][0], atol=1e-12, err_msg=name)
         assert_allclose(hi[0, b], want[name][1], atol=1e-12, err_msg=name)
     bare = reference.collision_volumes(g, 0.05, 0.07, p, margins=False)
-    assert_allclose(bare["finger_right"][0], [0.026, -0.00875, -0.05625], atol=1e-12)
+    assert_allclose(bare["finger_right"][0], [0.027, -0.00875, -0.05625], atol=1e-12)
     assert_allclose(bare["finger_right"][1], [0.0425, 0.00875, 0.00875], atol=1e-12)
     assert_allclose(bare["palm"][0], [-0.105, -0.02, -0.23625], atol=1e-12)
 

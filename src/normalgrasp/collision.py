@@ -5,8 +5,8 @@ A candidate is rejected when more than ``max_points`` cloud points lie inside
 * the palm, extended back along the approach axis by ``approach_distance`` (the hand comes
   in from there),
 * either finger, swept from its open position (opening = contact width + clearance) in to
-  its contact (so nothing stands between a finger and its contact, above or beside the pad:
-  the pad touches first),
+  its contact (so nothing stands between a finger and its contact, above or beside the pad,
+  but the depth noise of ``sweep_tolerance``),
 
 or when any of those boxes dips below the table plane plus its clearance: the table's
 points were removed, so the plane stands in for them (the thesis's plate grasps that went
@@ -60,14 +60,10 @@ class CollisionParams:
     contact_tolerance : a point hidden less than this (m) behind a seen surface is on it, not
     behind it (the far pad's occlusion test).
     sweep_tolerance : how far (m) outside a pad's contact, along the closing axis, a point in the
-    finger's swept footprint may lie and not count as an obstacle. The default, 1 mm (one to
-    two standard deviations of a depth camera's noise at grasping range: the benchmark's sensor
-    has 1.5 mm at 1 m, falling with the square of the range), makes the pad touch first: the finger body behind the
-    pad is flush with the pad's face, so a point behind or beside the pad that lies farther out
-    than the contact is struck by the finger before the pad reaches its contact, and the hand
-    then holds the object on its finger body, if at all. It also keeps the contact's own points,
-    which lie on the swept volume's inner face, out of the count whatever the rounding. The
-    thesis preset keeps 2 mm (sessions 1-8).
+    finger's swept footprint (beside or behind the pad, where the finger body is flush with the
+    pad's face) may lie and not count as an obstacle: 2 mm, for the depth noise of the faces
+    around the contact. Smaller makes the pad touch first on clean surfaces but drops grasps
+    on noisy ones (docs/method.md departure 30, an experiment not adopted).
     exhaustive : check every candidate (True), or only as many, best first, as ranking needs.
     approach_axis, approach_cone : keep only grasps whose approach direction (the way the hand
     moves) is within ``approach_cone`` rad of ``approach_axis`` (world frame), e.g. (0, 0, -1)
@@ -89,7 +85,7 @@ class CollisionParams:
     approach_distance: float = 0.10
     plane_clearance: float = 0.003
     contact_tolerance: float = 0.002
-    sweep_tolerance: float = 0.001
+    sweep_tolerance: float = 0.002
     exhaustive: bool = False
     approach_axis: "tuple | None" = None
     approach_cone: float = 3.1416
