@@ -1,0 +1,71 @@
+"""Replay single-view benchmark trials and compare the top grasp with the real object.
+
+    python benchmarks/replay_trial.py GRIPPER OBJECT TRIAL [TRIAL ...] [--config FILE.toml] [--objects DIR]
+
+For each trial of `normalgrasp sim --mode partial --seed 0` (the same scene, view and grasp),
+prints the top grasp (score, contact width, commanded opening, guessed contacts, approach and
+closing axes in the world frame, the centre's height above the table) and how far the real
+object reaches along the closing axis inside the pads' slab (the points of its scanned mesh
+within half a pad of the grasp centre across and along the approach), in the grasp frame, mm:
+a far side reaching beyond half the opening is one the open finger meets on its way in.
+Reads the shared YCB objects (default ../shared/data/ycb); needs the `sim` extra.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("gripper")
+    parser.add_argument("object")
+    parser.add_argument("trials", type=int, nargs="+")
+    parser.add_argument("--config", default=None)
+    parser.add_argument("--objects", default=str(Path(__file__).resolve().parents[1].parent / "shared/data/ycb"))
+    args = parser.parse_args(argv)
+    import trimesh
+
+    from normalgrasp.config import load_config
+    from normalgrasp.errors import NormalGraspError
+    from normalgrasp.sim.benchmark import load_assets
+    from normalgrasp.sim.params import SimParams
+    from normalgrasp.sim.sensor import SensorParams
+    from normalgrasp.sim.trial import detector_config, place_and_sense, plan
+
+    try:
+        assets = load_assets(args.objects)
+        config = detector_config("partial", load_config(args.config, gripper=args.gripper))
+    except NormalGraspError as exc:
+        sys.exit(f"replay_trial: {exc}")
+    names = [a.name for a in assets]
+    if args.object not in names:
+        sys.exit(f"replay_trial: object '{args.object}' is not in {args.objects}")
+    i, g = names.index(args.object), config.gripper
+    for t in args.trials:
+        _, object2world, _, cloud, rng = place_and_sense(assets[i], np.random.SeedSequence([0, i, t]), "partial", config,
+                                                         SimParams(), SensorParams())
+        grasps = plan("normalgrasp", cloud, config, 1, rng)
+        if not len(grasps.grasps2world):
+            print(f"trial {t}: no grasp ({grasps.reason})")
+            continue
+        gripper2world = grasps.grasps2world[0]
+        mesh = assets[i].render.copy()
+        mesh.apply_transform(object2world)
+        points_world, _ = trimesh.sample.sample_surface_even(mesh, 40000, seed=0)
+        points_grasp = (points_world - gripper2world[:3, 3]) @ gripper2world[:3, :3]
+        slab = (np.abs(points_grasp[:, 1]) < g.pad_width / 2) & (np.abs(points_grasp[:, 2]) < g.pad_height / 2)
+        reach = (f"{1000 * points_grasp[slab, 0].min():.1f} .. {1000 * points_grasp[slab, 0].max():.1f}"
+                 if slab.any() else "none")
+        print(f"trial {t}: score {grasps.scores[0]:.3f}, width {1000 * grasps.widths[0]:.1f} mm, "
+              f"opening {1000 * grasps.openings[0]:.1f} mm, guessed {bool(grasps.guessed_contacts[0])}, "
+              f"approach {np.round(gripper2world[:3, 2], 2).tolist()}, closing {np.round(gripper2world[:3, 0], 2).tolist()}, "
+              f"centre {1000 * gripper2world[2, 3]:.1f} mm up; the object inside the pads' slab: {reach} mm "
+              f"(the open fingers' inner faces at +-{500 * grasps.openings[0]:.1f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
