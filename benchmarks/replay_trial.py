@@ -8,6 +8,8 @@ closing axes in the world frame, the centre's height above the table) and how fa
 object reaches along the closing axis inside the pads' slab (the points of its scanned mesh
 within half a pad of the grasp centre across and along the approach), in the grasp frame, mm:
 a far side reaching beyond half the opening is one the open finger meets on its way in.
+With ``--execute``, also executes the grasp as the benchmark does and lists the hand's contacts
+with the object after closing (which geom: a pad, or a finger body behind it), and the outcome.
 Reads the shared YCB objects (default ../shared/data/ycb); needs the `sim` extra.
 """
 
@@ -24,6 +26,7 @@ def main(argv=None) -> int:
     parser.add_argument("object")
     parser.add_argument("trials", type=int, nargs="+")
     parser.add_argument("--config", default=None)
+    parser.add_argument("--execute", action="store_true", help="execute the grasp and list the contacts after closing")
     parser.add_argument("--objects", default=str(Path(__file__).resolve().parents[1].parent / "shared/data/ycb"))
     args = parser.parse_args(argv)
     import trimesh
@@ -33,7 +36,7 @@ def main(argv=None) -> int:
     from normalgrasp.sim.benchmark import load_assets
     from normalgrasp.sim.params import SimParams
     from normalgrasp.sim.sensor import SensorParams
-    from normalgrasp.sim.trial import detector_config, place_and_sense, plan
+    from normalgrasp.sim.trial import detector_config, execute, place_and_sense, plan
 
     try:
         assets = load_assets(args.objects)
@@ -45,7 +48,7 @@ def main(argv=None) -> int:
         sys.exit(f"replay_trial: object '{args.object}' is not in {args.objects}")
     i, g = names.index(args.object), config.gripper
     for t in args.trials:
-        _, object2world, _, cloud, rng = place_and_sense(assets[i], np.random.SeedSequence([0, i, t]), "partial", config,
+        scene, object2world, _, cloud, rng = place_and_sense(assets[i], np.random.SeedSequence([0, i, t]), "partial", config,
                                                          SimParams(), SensorParams())
         grasps = plan("normalgrasp", cloud, config, 1, rng)
         if not len(grasps.grasps2world):
@@ -64,7 +67,28 @@ def main(argv=None) -> int:
               f"approach {np.round(gripper2world[:3, 2], 2).tolist()}, closing {np.round(gripper2world[:3, 0], 2).tolist()}, "
               f"centre {1000 * gripper2world[2, 3]:.1f} mm up; the object inside the pads' slab: {reach} mm "
               f"(the open fingers' inner faces at +-{500 * grasps.openings[0]:.1f})")
+        if args.execute:
+            _execute(scene, gripper2world, float(grasps.openings[0]), execute)
     return 0
+
+
+def _execute(scene, gripper2world, opening, execute) -> None:
+    """Execute as the benchmark does; print the hand-object contacts once the fingers have closed."""
+    import mujoco
+
+    settled = scene.unstable  # called once, right after closing: list the contacts there
+
+    def contacts_then_check():
+        model, data = scene.model, scene.data
+        for c in data.contact[:data.ncon]:
+            names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in (c.geom1, c.geom2)]
+            if any(n.startswith(("pad_", "finger_", "palm")) for n in names):
+                print(f"    after closing: {names[0]} - {names[1]} at {np.round(1000 * c.pos, 1).tolist()} mm")
+        return settled()
+
+    scene.unstable = contacts_then_check
+    outcome = execute(scene, gripper2world, opening).to_dict()
+    print(f"    outcome: {outcome['reason'] or 'success'}, closed to {1000 * outcome['closed_opening']:.1f} mm")
 
 
 if __name__ == "__main__":
