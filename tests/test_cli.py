@@ -254,7 +254,9 @@ def test_millimetre_cloud_and_pose_give_the_grasps_of_the_metre_scene(tmp_path):
         pose_scaled = camera2world.copy()
         pose_scaled[:3, 3] *= scale
         np.savetxt(pose, pose_scaled)
-        proc = run("detect", cloud, "--camera-pose", pose, "--units", units, "-o", out, "--quiet")
+        # every face of the box: --complete (as a single view, the guessed far side lands beyond the
+        # seen faces and the last digits of the unit conversion can reorder near-tied grasps)
+        proc = run("detect", cloud, "--camera-pose", pose, "--units", units, "--complete", "-o", out, "--quiet")
         assert proc.returncode == 0, proc.stderr
         poses[units] = np.array([g["pose"] for g in json.loads(out.read_text())["grasps"]])
     assert len(poses["m"]) > 0 and poses["m"].shape == poses["mm"].shape

@@ -287,7 +287,7 @@ class FreeSpace:
         from .frames import perpendicular_basis
 
         self.camera, self.params = camera_world, params
-        # the bins' axis: towards ``centre_world`` (the region of interest's), else every point's mean
+        # the bins' axis: towards ``centre_world`` (the detector passes its objects' mean), else every point's mean
         axis = (observed_world.mean(axis=0) if centre_world is None else np.asarray(centre_world, float)) - camera_world
         self.axis = axis / np.linalg.norm(axis)
         # the bins' rows follow the table's vertical (``up_world``) where there is one, so that
