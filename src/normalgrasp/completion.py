@@ -193,7 +193,7 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     sorted_flat = flat[order]
     steps = [(1, 0), (-1, 0), (0, 1), (0, -1)]
     sides = [cells[~occupied[cells[:, 0] + di, cells[:, 1] + dj]] for di, dj in steps]
-    outline = np.unique(np.concatenate(sides), axis=0)
+    outline = Outline(np.unique(np.concatenate(sides), axis=0))
     for (di, dj), edge in zip(steps, sides):
         if not len(edge):
             continue
@@ -223,24 +223,28 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
 OUTLINE_RADIUS = 3  # cells, the reach of the line fitted to an outline to give its sides' normals
 
 
-def _outline_normals(edge, outline, side):
+class Outline:
+    """Every edge cell ``cells (k, 2)`` of a footprint, with their KD-tree, built once for its four sides."""
+
+    def __init__(self, cells):
+        from scipy.spatial import cKDTree
+
+        self.cells, self.tree = cells, cKDTree(cells)
+
+
+def _outline_normals(edge, outline: Outline, side):
     """Horizontal outward normals ``(m, 2)`` of the footprint's edge cells ``edge (m, 2)`` on the
     side ``side`` (a unit step between cells): across the line through the edge cells of the same
     side within OUTLINE_RADIUS cells, where there are at least three; else across the line
-    through every cell of the footprint's ``outline (k, 2)`` there; oriented towards ``side``.
+    through every cell of the footprint's ``outline`` there; oriented towards ``side``.
     A box's side keeps its face normal up to the corner (the corner's other side is another
     face: a pad there meets an edge, not a face), a can's outline gets its radius (a staircase
     of cells, of whichever side, follows the circle)."""
     from scipy.spatial import cKDTree
 
     normals = np.tile(side, (len(edge), 1))
-    same, every = cKDTree(edge), cKDTree(outline)
-    for c, near in enumerate(same.query_ball_point(edge, OUTLINE_RADIUS)):
-        if len(near) < 3:
-            near = every.query_ball_point(edge[c], OUTLINE_RADIUS)
-            pts = outline[near]
-        else:
-            pts = edge[near]
+    for c, near in enumerate(cKDTree(edge).query_ball_point(edge, OUTLINE_RADIUS)):
+        pts = edge[near] if len(near) >= 3 else outline.cells[outline.tree.query_ball_point(edge[c], OUTLINE_RADIUS)]
         if len(pts) < 3:
             continue
         d = pts - pts.mean(axis=0)
@@ -292,8 +296,9 @@ class FreeSpace:
         self.axis = axis / np.linalg.norm(axis)
         # the bins' rows follow the table's vertical (``up_world``) where there is one, so that
         # moving the scene and the camera together moves the bins with them
-        a = None if up_world is None else np.asarray(up_world, float) - (np.asarray(up_world, float) @ self.axis) * self.axis
-        if a is None or np.linalg.norm(a) < 1e-3:
+        up = np.zeros(3) if up_world is None else np.asarray(up_world, float)
+        a = up - (up @ self.axis) * self.axis
+        if np.linalg.norm(a) < 1e-3:  # no table, or looking straight down its vertical
             self.a, self.b = (v[0] for v in perpendicular_basis(self.axis[None, :]))
         else:
             self.a = a / np.linalg.norm(a)
