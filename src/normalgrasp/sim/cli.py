@@ -70,6 +70,16 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    if args.engine == "local" and args.workers > 1:
+        import os
+
+        from ..engines import THREAD_VARIABLES, cpu_count
+
+        # the forked trials share the cores: each gets its share of numba's and OpenMP's threads,
+        # set before numba and Open3D start their pools (idle OpenMP threads spin and starve a
+        # neighbour's trial); Ray's actors get one thread each from Ray. The grasps are the same.
+        for name in THREAD_VARIABLES:
+            os.environ.setdefault(name, str(max(1, cpu_count() // args.workers)))
     require("mujoco", "sim")
     require("trimesh", "sim")
     from ..config import load_config
