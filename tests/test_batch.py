@@ -214,6 +214,19 @@ def test_a_rerun_redoes_exactly_the_failed_changed_and_tampered_inputs(inputs, l
     assert not (out / "in0.json").exists(), "the result of the input's former bytes was kept"
 
 
+def test_a_changed_detector_gets_another_key_so_a_rerun_redoes_its_inputs(inputs, monkeypatch):
+    from normalgrasp import pipeline
+    from normalgrasp.batch import job_key
+
+    job = inputs[1][0]
+    key = job_key(job, SETTINGS)
+    assert job_key(job, SETTINGS) == key
+    fingerprint = pipeline.detector_fingerprint()
+    assert len(fingerprint) == 12 and int(fingerprint, 16) >= 0
+    monkeypatch.setattr(pipeline, "detector_fingerprint", lambda: "0" * 12)  # the detector's code edited, same version
+    assert job_key(job, SETTINGS) != key
+
+
 def test_a_journal_line_cut_short_by_a_kill_is_ignored_and_the_next_line_starts_clean(tmp_path):
     journal = tmp_path / JOURNAL
     journal.write_bytes(b'{"name": "a", "key": "1"}\n{"name": "b", "ke')

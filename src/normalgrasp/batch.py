@@ -289,9 +289,14 @@ def file_sha256(path) -> str:
 
 def job_key(job: Job, settings: Settings) -> str:
     """SHA-256 of everything besides the input's bytes that the result depends on: the job's
-    reading options, the detector configuration, the format, the timing flag and the version."""
+    reading options, the detector configuration, the format, the timing flag, the version and the
+    detector's code (:func:`~normalgrasp.pipeline.detector_fingerprint`: a changed detector redoes
+    every input, released or not)."""
+    from .pipeline import detector_fingerprint
+
     text = json.dumps({"options": job.options(), "config": settings.config.to_dict(), "format": settings.format,
-                       "timing": settings.timing, "version": __version__}, sort_keys=True)
+                       "timing": settings.timing, "version": __version__, "detector": detector_fingerprint()},
+                      sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -509,3 +510,18 @@ def detect_file(path, config: DetectorConfig | None = None, *, units: str = "m",
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v)
     return v / n if n > 0 else np.array([0.0, 0.0, 1.0])
+
+
+@lru_cache(maxsize=1)
+def detector_fingerprint() -> str:
+    """SHA-1 (12 hex digits) of the detector's source files (the package's modules and its
+    compiled kernels, without ``sim`` and ``viz``), so a result can be matched to the code that
+    produced it: the benchmark records it, and ``batch`` redoes an input when it changes."""
+    import hashlib
+
+    root = Path(__file__).parent
+    h = hashlib.sha1()
+    for path in sorted([*root.glob("*.py"), *root.glob("kernels/*.py")]):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]

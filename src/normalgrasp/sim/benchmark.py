@@ -108,7 +108,7 @@ def run_episodes(objects_dir, tasks, episode, crashed, *, planner: str, workers:
     records = run_trials(tasks(assets), work, lambda task, why: crashed(assets, task, why), workers, progress, engine,
                          address)
     meta = {
-        "version": __version__, "detector_fingerprint": detector_fingerprint(), "objects_dir": str(objects_dir),
+        "version": __version__, "detector_fingerprint": pipeline.detector_fingerprint(), "objects_dir": str(objects_dir),
         "mode": mode, "planner": planner, **run, "seed": seed, "workers": workers, "engine": engine,
         "seconds": round(time.perf_counter() - t0, 2),
         "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts)} for o in assets},
@@ -176,19 +176,6 @@ def _images_markdown(images) -> str:
     for path, caption in images:
         lines += [f"![{caption}]({path.as_posix()})", "", f"*{caption}*", ""]
     return "\n".join(lines)
-
-
-def detector_fingerprint() -> str:
-    """SHA-1 (12 hex digits) of the detector's source files (the package's modules and its
-    compiled kernels, without ``sim`` and ``viz``), so a result can be matched to the code that produced it."""
-    import hashlib
-
-    root = Path(pipeline.__file__).parent
-    h = hashlib.sha1()
-    for path in sorted([*root.glob("*.py"), *root.glob("kernels/*.py")]):
-        h.update(path.relative_to(root).as_posix().encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:12]
 
 
 def run_trials(tasks, work, crashed, workers: int, progress, engine: str = "local", address: "str | None" = None) -> list:
