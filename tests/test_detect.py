@@ -464,6 +464,21 @@ def test_inward_normals_of_a_complete_cloud_are_flipped_too():
     assert np.array_equal(inward.grasps2world, given.grasps2world) and "centroid" in inward.warnings[0]
 
 
+def test_complete_cloud_normals_are_judged_against_each_objects_own_centroid():
+    from normalgrasp.normals import NormalParams, orient_input
+
+    # two complete boxes 30 cm apart (objects 1 and 2: no object 0), outward normals
+    a, na = scenes.box_surface((0.05, 0.07, 0.10), 0.004, centre=(0.0, 0.0, 0.0), bottom=True)
+    b, nb = scenes.box_surface((0.06, 0.06, 0.08), 0.004, centre=(0.3, 0.0, 0.0), bottom=True)
+    points, normals = np.concatenate([a, b]), np.concatenate([na, nb])
+    ids = np.r_[np.full(len(a), 1), np.full(len(b), 2)]
+    params = NormalParams(orientation="outward")
+    kept, warning = orient_input(points, normals, np.zeros(3), ids, params)
+    assert warning is None and np.array_equal(kept, normals)
+    flipped, warning = orient_input(points, -normals, np.zeros(3), ids, params)
+    assert np.array_equal(flipped, normals) and "centroid" in warning
+
+
 @pytest.mark.parametrize("origin,words", [
     ((0.0, 0.0, 0.0), ("behind the viewpoint",)),  # the world origin on the table, under the box
     ((-0.6, 0.0, 0.0), ("lies in the table plane",)),  # on the table's plane, off its edge (a robot's base)

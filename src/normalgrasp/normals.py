@@ -112,8 +112,8 @@ def orient_input(points_world: np.ndarray, normals_world: np.ndarray, camera_pos
         against = f"away from the viewpoint ({', '.join(f'{v:.3g}' for v in camera_position_world)})"
     else:
         ids = object_ids[on]
-        centroids = np.stack([np.bincount(ids, weights=points_world[on, c]) for c in range(3)], axis=1)
-        outward = points_world[on] - centroids[ids] / np.bincount(ids)[:, None]
+        sums = np.stack([np.bincount(ids, weights=points_world[on, c]) for c in range(3)], axis=1)
+        outward = points_world[on] - sums[ids] / np.bincount(ids)[ids, None]  # from each point's own object's centroid
         against = "towards their object's centroid"
     share = float(np.mean(np.einsum("ij,ij->i", normals_world[on], outward) < 0))
     if share <= INWARD_SHARE:
