@@ -196,6 +196,17 @@ def test_benchmark_is_deterministic_in_its_placements(tmp_path):
     assert a["trials"][0]["success"] == b["trials"][0]["success"]
 
 
+def test_a_run_of_one_object_repeats_its_trials_of_the_full_run(tmp_path):
+    from normalgrasp.sim.benchmark import run_benchmark
+
+    objects = write_box_objects(tmp_path / "objects")
+    full = run_benchmark(objects, 1, "partial", 3, tmp_path / "full", planner="random", workers=2)
+    alone = run_benchmark(objects, 1, "partial", 3, tmp_path / "alone", planner="random", workers=1, objects=["box_b"])
+    second = [r for r in full["trials"] if r["object"] == "box_b"][0]
+    assert alone["trials"][0]["object2world"] == second["object2world"]  # the second folder, not the first's seed
+    assert alone["trials"][0]["camera2world"] == second["camera2world"]
+
+
 def test_ray_engine_runs_the_same_trials_as_the_forked_processes(tmp_path, monkeypatch):
     ray = pytest.importorskip("ray", reason="the ray extra is not installed: pip install 'normalgrasp[ray]'")
     from normalgrasp.sim import benchmark

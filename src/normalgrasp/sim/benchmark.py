@@ -6,8 +6,10 @@ Each trial runs in its own forked process (``workers`` at a time), so a crash in
 reason ``crash``, instead of ending the benchmark. With ``engine="ray"`` the trials run on
 ``workers`` Ray actors instead (:mod:`normalgrasp.engines`), on this machine or a cluster; a
 crash there ends only its actor, which is replaced, and the trial is recorded the same way. Placements, camera poses and sensor noise
-are drawn from ``SeedSequence([seed, object index, trial index])``: the same seed gives the
-same scenes for every planner and mode.
+are drawn from ``SeedSequence([seed, object index, trial index])``, the object's index in the
+sorted listing of the objects folder (:func:`object_numbers`, also under ``--only``): the same
+seed gives the same scenes for every planner and mode, and a run of a few objects repeats their
+trials of the full run.
 
 Outputs in ``out_dir``: ``results.json`` (every trial and all parameters), ``report.md``
 (tables shaped like thesis Table 4.2, success per colour band, failure reasons, parameters)
@@ -57,10 +59,12 @@ def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: in
     if mode not in MODES:
         raise ConfigError(f"mode must be one of {', '.join(MODES)}, got '{mode}'")
     config = detector_config(mode, config)
+    numbers = object_numbers(objects_dir)
 
     def trial(assets, task):
         i, t = task
-        record = run_trial(assets[i], np.random.SeedSequence([seed, i, t]), mode, planner, attempts, params, sensor, config)
+        record = run_trial(assets[i], np.random.SeedSequence([seed, numbers[assets[i].name], t]), mode, planner, attempts,
+                           params, sensor, config)
         record["trial"] = t
         return record
 
@@ -76,7 +80,7 @@ def run_benchmark(objects_dir, trials: int = 10, mode: str = "partial", seed: in
     results = {"schema": "normalgrasp.sim/1", "meta": meta, "summary": summarise(records), "trials": records}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    images = trial_images(records, assets, seed, mode, config, params, sensor, out) if planner == "normalgrasp" else []
+    images = trial_images(records, assets, seed, mode, config, params, sensor, out, numbers) if planner == "normalgrasp" else []
     _write(out / "results.json", json.dumps(results, indent=1))
     _write(out / "report.md", report_markdown(results) + _images_markdown(images))
     bar_chart(results, out / "success_rate.png")
@@ -117,6 +121,12 @@ def run_episodes(objects_dir, tasks, episode, crashed, *, planner: str, workers:
     return assets, records, meta
 
 
+def object_numbers(objects_dir) -> dict:
+    """``{folder name: index}`` of every object folder in ``objects_dir``, in its sorted listing:
+    the object's number in the trials' seeds."""
+    return {f.name: k for k, f in enumerate(list_objects(objects_dir))}
+
+
 def load_assets(objects_dir, objects=None, params: SimParams = SimParams()) -> list:
     """The :class:`ObjectAsset` of every object folder in ``objects_dir`` (or of the folder names
     in ``objects``, in that order), their stable poses computed before any worker forks."""
@@ -137,7 +147,7 @@ def load_assets(objects_dir, objects=None, params: SimParams = SimParams()) -> l
 TRIAL_IMAGES = 2  # successful and failed trials drawn in the report, each
 
 
-def trial_images(records, assets, seed, mode, config, params, sensor, out: Path) -> list:
+def trial_images(records, assets, seed, mode, config, params, sensor, out: Path, numbers: dict) -> list:
     """PNGs of the first few successful and failed trials that executed a grasp: the sensed
     cloud and the detector's grasps, the executed (top) one first. Returns ``(path, caption)``."""
     if optional("matplotlib") is None:  # only a missing matplotlib skips the images; a broken one is raised
@@ -151,7 +161,8 @@ def trial_images(records, assets, seed, mode, config, params, sensor, out: Path)
     images = []
     for r in picked:
         i, t = index[r["object"]], r["trial"]
-        _, _, _, cloud, _ = place_and_sense(assets[i], np.random.SeedSequence([seed, i, t]), mode, config, params, sensor)
+        _, _, _, cloud, _ = place_and_sense(assets[i], np.random.SeedSequence([seed, numbers[r["object"]], t]), mode, config,
+                                            params, sensor)
         path = out / "trials" / f"{r['object']}_trial{t}.png"
         cloud_png(cloud, config, path)
         outcome = "success" if r["success"] else r["reason"]
