@@ -2,6 +2,7 @@
 
     python benchmarks/bench_service.py                       # 100 sequential requests, then 4 clients for 120 s
     python benchmarks/bench_service.py --sequential 20 --clients 4 --duration 30 --workers 2
+    python benchmarks/bench_service.py --sequential 0 --library-repeat 0 --load-rounds 3 --duration 60
 
 1. ``--sequential`` requests one after the other, cycling over the captures: end-to-end latency on
    the client side (``normalgrasp.Client.detect``: reading the file, base64, HTTP, the detection,
@@ -148,6 +149,9 @@ def main() -> int:
     p.add_argument("--sequential", type=int, default=100, help="sequential requests (default 100)")
     p.add_argument("--clients", type=int, default=4, help="concurrent clients of the load phase (default 4)")
     p.add_argument("--duration", type=float, default=120.0, help="seconds of the load phase (default 120)")
+    p.add_argument("--load-rounds", type=int, default=1,
+                   help="load phases one after the other on the same server, RSS after each (default 1): memory "
+                        "that is bounded stops growing after the first")
     p.add_argument("--workers", type=int, default=1, help="the server's --workers (default 1)")
     p.add_argument("--queue", type=int, default=8, help="the server's --queue (default 8)")
     p.add_argument("--library-repeat", type=int, default=3, help="warm in-process repeats per capture (0: skip)")
@@ -168,8 +172,12 @@ def main() -> int:
         Client(url).detect(paths[0])  # the first request of a warm worker
         times = sequential(url, paths, args.sequential)
         report["sequential_s"] = times
-        print(f"sequential, {args.sequential} requests: {percentiles(times)}")
+        print(f"sequential, {args.sequential} requests: {percentiles(times) if times else 'none'}")
         report["rss_before_mb"] = rss_mb(process.pid)
+        for k in range(args.load_rounds - 1):  # earlier rounds: only their RSS is kept
+            load(url, paths, args.clients, args.duration)
+            report.setdefault("rss_after_round_mb", []).append(rss_mb(process.pid))
+            print(f"  RSS MiB after load round {k + 1}: {report['rss_after_round_mb'][-1]}")
         result = load(url, paths, args.clients, args.duration)
         report["rss_after_mb"] = rss_mb(process.pid)
         statuses, answered = result["statuses"], result["answered"]
