@@ -344,7 +344,7 @@ def test_optional_images_are_skipped_only_when_matplotlib_is_missing(monkeypatch
     for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.setattr(sys, "meta_path", [_Importing("matplotlib", error), *sys.meta_path])
-    calls = (lambda: trial_images([], [], 0, "partial", None, None, None, tmp_path),
+    calls = (lambda: trial_images([], [], 0, "partial", None, None, None, tmp_path, {}),
              lambda: first_view_image([], [], 0, "normalgrasp", None, None, None, None, tmp_path))
     for call in calls:
         if skipped:

@@ -75,11 +75,13 @@ def run(args) -> int:
 
         from ..engines import THREAD_VARIABLES, cpu_count
 
-        # the forked trials share the cores: each gets its share of numba's and OpenMP's threads,
-        # set before numba and Open3D start their pools (idle OpenMP threads spin and starve a
-        # neighbour's trial); Ray's actors get one thread each from Ray. The grasps are the same.
+        # the forked trials share the cores: each gets its share of OpenMP's and BLAS's threads,
+        # set before Open3D and NumPy start their pools (idle OpenMP threads spin and starve the
+        # other trial), as Ray does for its actors; the grasps are the same. Numba's pool is left
+        # alone: numba refuses a changed NUMBA_NUM_THREADS once its threads run in this process.
         for name in THREAD_VARIABLES:
-            os.environ.setdefault(name, str(max(1, cpu_count() // args.workers)))
+            if name != "NUMBA_NUM_THREADS":
+                os.environ.setdefault(name, str(max(1, cpu_count() // args.workers)))
     require("mujoco", "sim")
     require("trimesh", "sim")
     from ..config import load_config
