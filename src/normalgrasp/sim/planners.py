@@ -39,6 +39,9 @@ class Plan:
     robustness : (k,) fraction of perturbed poses that still close collision-free (NaN for random)
     guessed_contacts : (k,) bool, a pad's contacts include points guessed by completion (False for random)
     widths : (k,) distance between the two contacts, m (the maximum opening for random)
+    friction_cone : (k,) fraction of the held perturbed poses inside the friction cone (NaN: unknown)
+    contact_areas : (k, 2) m^2, each pad's face covered by contact points (NaN: unknown)
+    gravity_levers : (k,) m, gravity's lever arm about the grasp axis (NaN: unknown)
     """
 
     grasps2world: np.ndarray
@@ -50,6 +53,15 @@ class Plan:
     robustness: np.ndarray
     guessed_contacts: np.ndarray
     widths: np.ndarray
+    friction_cone: "np.ndarray | None" = None
+    contact_areas: "np.ndarray | None" = None
+    gravity_levers: "np.ndarray | None" = None
+
+    def __post_init__(self):
+        n = len(self.openings)
+        for name, shape in (("friction_cone", (n,)), ("contact_areas", (n, 2)), ("gravity_levers", (n,))):
+            if getattr(self, name) is None:
+                setattr(self, name, np.full(shape, np.nan))
 
     def __len__(self) -> int:
         return len(self.openings)
@@ -95,7 +107,8 @@ def _detector(cloud: SensedCloud, config: DetectorConfig, count: int) -> Plan:
     robustness = getattr(result, "robustness", np.ones(n))
     guessed = getattr(result, "guessed_contacts", np.zeros(n, bool))
     return Plan(result.grasps2world[:k], result.openings[:k], result.scores[:k], result.bands[:k], result.reason, seconds,
-                robustness[:k], guessed[:k], result.widths[:k])
+                robustness[:k], guessed[:k], result.widths[:k], result.friction_cone[:k], result.contact_areas[:k],
+                result.gravity_levers[:k])
 
 
 def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.random.Generator) -> Plan:

@@ -180,13 +180,28 @@ def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "nor
                  if params.pose_noise or params.angle_noise else {})
         record["attempts"].append({"rank": r + 1, "score": None if np.isnan(score) else round(score, 4),
                                    "band": grasps.bands[r], **outcome.to_dict(), **noise,
-                                   **calibration_fields(grasps, r, config.gripper.max_opening, confidences)})
+                                   **calibration_fields(grasps, r, config.gripper.max_opening, confidences),
+                                   **holding_fields(grasps, r)})
         record.update(success=outcome.success, reason=outcome.reason, score=record["attempts"][-1]["score"],
                       band=grasps.bands[r])
         if outcome.success:
             break
     record["seconds"] = round(time.perf_counter() - t0, 3)
     return record
+
+
+def holding_fields(grasps: Plan, r: int) -> dict:
+    """The attempt record's description of planned grasp ``r``, for the analysis of why grasps
+    fail: ``grasp2world`` (4 x 4, m), ``friction_cone`` (fraction), ``contact_areas_mm2`` (left,
+    right pad), ``gravity_lever_mm``; None where the planner does not know them."""
+    def value(x, scale=1.0, digits=4):
+        x = float(x)
+        return None if np.isnan(x) else round(scale * x, digits)
+
+    return {"grasp2world": np.round(grasps.grasps2world[r], 5).tolist(),
+            "friction_cone": value(grasps.friction_cone[r]),
+            "contact_areas_mm2": [value(a, 1e6, 1) for a in grasps.contact_areas[r]],
+            "gravity_lever_mm": value(grasps.gravity_levers[r], 1e3, 2)}
 
 
 def execution_errors(seed, params: SimParams, attempts: int) -> list:
