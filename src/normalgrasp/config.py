@@ -18,6 +18,7 @@ from .configfile import checked, is_int, parse_toml, read_toml_text
 from .contacts import ContactParams
 from .errors import ConfigError
 from .gripper import GripperGeometry, gripper_from_dict, load_gripper
+from .holding import HoldingParams
 from .normals import NormalParams
 from .preprocess import PreprocessParams
 from .ranking import RankingParams
@@ -34,6 +35,7 @@ STAGES = {
     "contacts": ContactParams,
     "collision": CollisionParams,
     "robustness": RobustnessParams,
+    "holding": HoldingParams,
     "ranking": RankingParams,
 }
 
@@ -51,6 +53,7 @@ class DetectorConfig:
     contacts: ContactParams = field(default_factory=ContactParams)
     collision: CollisionParams = field(default_factory=CollisionParams)
     robustness: RobustnessParams = field(default_factory=RobustnessParams)
+    holding: HoldingParams = field(default_factory=HoldingParams)
     ranking: RankingParams = field(default_factory=RankingParams)
     seed: int = 0
 

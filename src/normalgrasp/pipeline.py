@@ -30,7 +30,7 @@ from .config import DetectorConfig
 from .contacts import (STATUS, Candidates, candidates_from_contacts, close_at_depths, close_fingers, close_one,
                        required_rooms)
 from .errors import InputError
-from .holding import contact_area, gravity_lever
+from .holding import contact_area, gravity_lever, holding, hull_volume
 from .io import Cloud, load_cloud, make_cloud
 from .normals import estimate_normals, orient_input
 from .preprocess import Scene, check_viewpoint, preprocess, roi_index
@@ -146,6 +146,8 @@ class Pool:
 
     index : (p,) the candidate each one is; grasps2world : (p, 4, 4); object_ids : (p,) its object
     robustness, robust_scores, friction_cone : (p,), set by the robustness stage (:mod:`normalgrasp.robustness`)
+    contacts_world (p, 2, 3), contact_areas (p, 2), gravity_levers (p,), holding (p,): set by the
+    holding stage (:mod:`normalgrasp.holding`)
     """
 
     index: np.ndarray
@@ -154,6 +156,10 @@ class Pool:
     robustness: "np.ndarray | None" = None
     robust_scores: "np.ndarray | None" = None
     friction_cone: "np.ndarray | None" = None
+    contacts_world: "np.ndarray | None" = None
+    contact_areas: "np.ndarray | None" = None
+    gravity_levers: "np.ndarray | None" = None
+    holding: "np.ndarray | None" = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -242,12 +248,12 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     cands = closed.candidates
     checked = _collision(scene, surface, samples, cands, config, report, reachable)
     pool = _robustness(scene, surface, samples, cands, checked.pool, config, report)
+    pool = _holding(surface, samples, cands, pool, config, report)
     ranked = _ranking(cands, checked, pool, config, report)
     rejected = checked.rejected(cands, REJECTED_KEPT)
     if not len(ranked):
         return _result(cloud, scene, config, report, _why_none(checked, pool, config), rejected)
-    contacts = _contacts_of(surface, samples, cands, ranked, config, report)
-    return _result(cloud, scene, config, report, None, rejected, cands, ranked, contacts)
+    return _result(cloud, scene, config, report, None, rejected, cands, ranked)
 
 
 def _load(points, normals, units, camera2world, viewpoint_world, config: DetectorConfig, report: _Report) -> Cloud:
@@ -417,6 +423,8 @@ def _ranking(cands: Candidates, checked: Checked, pool: Pool, config: DetectorCo
     """The pool re-ranked by ``ranking.key`` and spread: the grasps returned, best first."""
     ranking = config.ranking
     keys = pool.robust_scores
+    if config.holding.rank:
+        keys = keys * np.nan_to_num(pool.holding, nan=1.0)
     if ranking.key == "confidence" and len(pool):
         from .confidence import predict
 
@@ -441,21 +449,31 @@ def _why_none(checked: Checked, pool: Pool, config: DetectorConfig) -> str:
     return f"ranking: no grasp scores at least {config.ranking.min_score}"
 
 
-def _contacts_of(surface: Surface, samples: Samples, cands: Candidates, ranked: Pool, config: DetectorConfig,
-                 report: _Report):
-    """``(contacts_world (k, 2, 3), contact_areas (k, 2), gravity_levers (k,))`` of the ranked
-    grasps: each pad's contact points found again by :func:`~normalgrasp.contacts.close_one` at the final pose."""
+def _holding(surface: Surface, samples: Samples, cands: Candidates, pool: Pool, config: DetectorConfig,
+             report: _Report) -> Pool:
+    """Stage 8b: each pool grasp's contacts, contact areas, gravity lever and ``holding``
+    (:mod:`normalgrasp.holding`); each pad's contact points found again by
+    :func:`~normalgrasp.contacts.close_one` at the grasp's pose, on the points near its pads."""
     points_world, g = surface.points_world, config.gripper
-    best = cands.take(ranked.index)
+    best = cands.take(pool.index)
     starts = best.sample_points()
-    k = len(ranked)
-    contacts_world, areas, levers = np.zeros((k, 2, 3)), np.zeros((k, 2)), np.zeros(k)
-    centroids = {int(t): points_world[surface.object_ids == t].mean(axis=0) for t in np.unique(ranked.object_ids) if t >= 0}
+    k = len(pool)
+    contacts_world, areas, levers, volumes = np.zeros((k, 2, 3)), np.zeros((k, 2)), np.zeros(k), np.zeros(k)
+    objects = {}  # object id -> (centroid, hull volume) of its seen and guessed points
+    for t in np.unique(pool.object_ids):
+        mine = points_world[surface.object_ids == t] if t >= 0 else np.zeros((0, 3))
+        objects[int(t)] = (mine.mean(axis=0), hull_volume(mine)) if len(mine) else (None, 0.0)
     disagree = []
     for r in range(k):
-        T = ranked.grasps2world[r]
-        _, _, _, left, right = close_one(points_world, starts[r], T[:3, 0], T[:3, 1], T[:3, 2],
-                                         samples.widths[best.width_index[r]], g, config.contacts)
+        T = pool.grasps2world[r]
+        width = samples.widths[best.width_index[r]]
+        depth = config.contacts.contact_depth  # close_one's slab: -depth..width along x from the start
+        middle = starts[r] + 0.5 * (width - depth) * T[:3, 0]
+        reach = np.abs(T[:3, :3]) @ np.array([0.5 * (width + depth), 0.5 * g.pad_width, 0.5 * g.pad_height]) + 1e-6
+        near = samples.grid.rows_in_box(middle - reach, middle + reach)
+        _, _, _, left, right = close_one(points_world[near], starts[r], T[:3, 0], T[:3, 1], T[:3, 2], width, g,
+                                         config.contacts)
+        left, right = near[left], near[right]
         for pad, side, sign in ((0, left, -1.0), (1, right, 1.0)):
             if len(side):
                 contacts_world[r, pad] = points_world[side].mean(axis=0)
@@ -463,20 +481,23 @@ def _contacts_of(surface: Surface, samples: Samples, cands: Candidates, ranked: 
             else:  # the plain-numpy twin disagrees with the kernel: the kernel's contact, on the closing axis
                 contacts_world[r, pad] = T[:3, 3] + (sign * 0.5 * best.widths[r] - best.offset[r]) * T[:3, 0]
                 areas[r, pad] = np.nan
-                disagree.append(r + 1)
-        levers[r] = gravity_lever(T, contacts_world[r], centroids.get(int(ranked.object_ids[r]), T[:3, 3]), samples.up_world)
+                disagree.append(r)
+        centroid, volumes[r] = objects[int(pool.object_ids[r])]
+        levers[r] = gravity_lever(T, contacts_world[r], T[:3, 3] if centroid is None else centroid, samples.up_world)
+    held = holding(areas, levers, volumes, config.robustness.friction, config.holding)
     if disagree:
-        ranks = sorted(set(disagree))
-        report.warnings.append(f"internal: the reference closing found no contact under a pad of grasp(s) {ranks} that the "
-                               "kernel closed on; their contacts are the kernel's, on the closing axis (please report it)")
-    return contacts_world, areas, levers
+        report.warnings.append(f"internal: the reference closing found no contact under a pad of {len(disagree)} "
+                               "grasp(s) that the kernel closed on; their contacts are the kernel's, on the closing "
+                               "axis (please report it)")
+    report.stage("holding", k, int(np.sum(held >= 0.5)))
+    return dataclasses.replace(pool, contacts_world=contacts_world, contact_areas=areas, gravity_levers=levers,
+                               holding=held)
 
 
 def _result(cloud: Cloud, scene: Scene, config: DetectorConfig, report: _Report, reason: "str | None",
-            rejected: "dict | None" = None, cands: "Candidates | None" = None, ranked: "Pool | None" = None,
-            contacts=None) -> GraspResult:
-    """The :class:`GraspResult` of a detection: the ``ranked`` grasps of ``cands`` with their
-    ``contacts`` (:func:`_contacts_of`), or none and the ``reason``."""
+            rejected: "dict | None" = None, cands: "Candidates | None" = None, ranked: "Pool | None" = None) -> GraspResult:
+    """The :class:`GraspResult` of a detection: the ``ranked`` grasps of ``cands`` with what the
+    holding stage found of them (:func:`_holding`), or none and the ``reason``."""
     plane = scene.plane.to_list() if scene.plane is not None else None
     if ranked is None:
         z = np.zeros((0,))
@@ -484,12 +505,12 @@ def _result(cloud: Cloud, scene: Scene, config: DetectorConfig, report: _Report,
                            report.stages, config, cloud.source, plane, cloud.camera_position_world, rejected or {},
                            warnings=report.warnings)
     best = cands.take(ranked.index)
-    contacts_world, areas, levers = contacts
-    return GraspResult(ranked.grasps2world, best.widths, best.openings, best.scores, contacts_world,
+    return GraspResult(ranked.grasps2world, best.widths, best.openings, best.scores, ranked.contacts_world,
                        np.maximum(ranked.object_ids, 0), None, report.stages, config, cloud.source, plane,
                        cloud.camera_position_world, rejected, robustness=ranked.robustness,
                        robust_scores=ranked.robust_scores, guessed_contacts=best.guessed,
-                       friction_cone=ranked.friction_cone, contact_areas=areas, gravity_levers=levers,
+                       friction_cone=ranked.friction_cone, contact_areas=ranked.contact_areas,
+                       gravity_levers=ranked.gravity_levers, holding=ranked.holding,
                        centre_offsets=best.offset, warnings=report.warnings)
 
 

@@ -39,6 +39,8 @@ class GraspResult:
         antipodal within the pads' friction cone (NaN without the robustness stage)
     contact_areas : (k, 2) m^2, each pad's face covered by its contact points (:mod:`normalgrasp.holding`)
     gravity_levers : (k,) m, gravity's lever arm about the grasp axis from the object's centroid
+    holding : (k,) chance (0-1) that the pads' friction holds the object against gravity's torque
+        about the grasp axis, over a range of densities (:mod:`normalgrasp.holding`); ranked on
     centre_offsets : (k,) m, how far the grasp centre lies beyond the contacts' midpoint along the
         closing axis (+x): where the far contact was guessed, that pad gets more room
     warnings : one line each: what the input got wrong and the detector corrected or could not check
@@ -63,6 +65,7 @@ class GraspResult:
     friction_cone: "np.ndarray | None" = None
     contact_areas: "np.ndarray | None" = None
     gravity_levers: "np.ndarray | None" = None
+    holding: "np.ndarray | None" = None
     centre_offsets: "np.ndarray | None" = None
     warnings: list = field(default_factory=list)
 
@@ -80,6 +83,8 @@ class GraspResult:
             self.contact_areas = np.full((k, 2), np.nan)
         if self.gravity_levers is None:
             self.gravity_levers = np.full(k, np.nan)
+        if self.holding is None:
+            self.holding = np.full(k, np.nan)
         if self.centre_offsets is None:
             self.centre_offsets = np.zeros(k)
 
@@ -126,6 +131,7 @@ class GraspResult:
                 "friction_cone": None if np.isnan(self.friction_cone[r]) else _f(self.friction_cone[r]),
                 "contact_areas": [None if np.isnan(a) else _f(a) for a in self.contact_areas[r]],
                 "gravity_lever": None if np.isnan(self.gravity_levers[r]) else _f(self.gravity_levers[r]),
+                "holding": None if np.isnan(self.holding[r]) else _f(self.holding[r]),
                 "separation": None if not np.isfinite(gaps[r]) else _f(gaps[r]),
                 "width": _f(self.widths[r]),
                 "opening": _f(self.openings[r]),
@@ -199,6 +205,7 @@ class GraspResult:
             contact_areas=np.array([[np.nan if a is None else a for a in g["contact_areas"]] for g in grasps],
                                    dtype=float).reshape(-1, 2),
             gravity_levers=column("gravity_lever", ()),
+            holding=np.array([np.nan if g.get("holding") is None else g["holding"] for g in grasps], dtype=float),
             centre_offsets=np.array([g.get("centre_offset", 0.0) for g in grasps], dtype=float))
 
     def to_graspnet(self) -> np.ndarray:
