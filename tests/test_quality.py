@@ -173,6 +173,7 @@ def test_thesis_preset_turns_every_addition_off():
     assert thesis.collision.palm_margin == thesis.collision.finger_margin == thesis.collision.pad_back_margin == 0
     assert thesis.robustness.perturbations == 0 and not thesis.sampling.search_depth
     assert not thesis.contacts.discount_guessed and thesis.ranking.spread_radius == 0
+    assert not thesis.holding.rank
 
 
 def test_contact_area_of_a_full_pad_and_the_gravity_lever_of_a_grasp_off_the_balance_point():
@@ -208,6 +209,47 @@ def test_detect_reports_contact_areas_and_gravity_levers():
     grasps = result.to_dict()["grasps"]
     np.testing.assert_allclose([g["gravity_lever"] for g in grasps], result.gravity_levers, atol=1e-9)
     np.testing.assert_allclose([g["contact_areas"] for g in grasps], result.contact_areas, atol=1e-9)
+
+
+def test_holding_is_the_share_of_the_densities_under_which_friction_holds_the_weight():
+    from normalgrasp.holding import GRAVITY, HoldingParams, holding
+
+    params, mu = HoldingParams(grip_force=50.0, density_low=100.0, density_high=1600.0), 0.5
+    area = np.pi * 0.004 ** 2  # a 4 mm radius patch under each pad: both resist (2/3) mu F 4 mm
+    volume = 1e-3  # a litre: 0.1 to 1.6 kg
+
+    def lever_holding_up_to(density):  # the lever at which exactly this density is the heaviest held
+        return (2.0 / 3.0) * mu * params.grip_force * 0.008 / (density * volume * GRAVITY)
+
+    levers = np.array([0.0, lever_holding_up_to(1600.0), lever_holding_up_to(400.0), lever_holding_up_to(100.0), 0.5])
+    out = holding(np.full((5, 2), area), levers, np.full(5, volume), mu, params)
+    np.testing.assert_allclose(out, [1.0, 1.0, 0.5, 0.0, 0.0], atol=1e-12)  # 400 is the log-middle of 100..1600
+    # more lever, less holding; a larger patch holds more; an unknown area stays unknown
+    many = holding(np.full((50, 2), area), np.linspace(0.0, 0.2, 50), np.full(50, volume), mu, params)
+    assert np.all(np.diff(many) <= 0) and many[0] == 1.0 and many[-1] == 0.0
+    wide = holding(np.full((1, 2), 4 * area), levers[2:3], np.full(1, volume), mu, params)
+    assert wide[0] > out[2]
+    assert np.isnan(holding(np.array([[np.nan, area]]), levers[2:3], np.full(1, volume), mu, params)[0])
+
+
+def test_a_long_bar_is_held_near_its_middle_where_lifting_cannot_turn_it():
+    points, normals = scenes.box_on_table((0.24, 0.05, 0.05))  # 24 cm long along x, centred on the origin
+    ranked = detect(points, normals, viewpoint_world=[0.5, 0.0, 0.6])
+    plain = detect(points, normals, DetectorConfig().replace(holding={"rank": False}), viewpoint_world=[0.5, 0.0, 0.6])
+    assert len(ranked) == len(plain) == 10
+    # the bar's weight acts on its vertical axis (x = y = 0): the lever is the arm about the contact line
+    mid = ranked.contacts_world.mean(axis=1) * [1.0, 1.0, 0.0]
+    line = ranked.contacts_world[:, 1] - ranked.contacts_world[:, 0]
+    line /= np.linalg.norm(line, axis=1, keepdims=True)
+    np.testing.assert_allclose(ranked.gravity_levers, np.abs(np.sum(np.cross(-mid, [0.0, 0.0, 1.0]) * line, axis=1)),
+                               atol=3e-3)
+    assert np.all(ranked.holding[:6] == 1.0) and ranked.holding.min() < 0.9  # the ends do not hold all densities
+    assert np.all(np.diff(ranked.robust_scores * ranked.holding) <= 1e-12)  # ranked by the product
+    assert np.all(np.diff(plain.robust_scores) <= 1e-12)
+    # the same grasps, the far ones moved down: a grasp 8 cm or more from the middle is no longer 5th
+    far = lambda result: np.flatnonzero(result.gravity_levers > 0.08)  # noqa: E731
+    assert len(far(plain)) and far(ranked).min() > far(plain).min()
+    assert {g["holding"] for g in ranked.to_dict()["grasps"]} == set(np.round(ranked.holding, 9))
 
 
 def test_ranking_by_confidence_orders_by_the_calibrated_success_rate():

@@ -2,7 +2,7 @@
 
 Defaults are written once, in the stage modules' dataclasses. A TOML file has one table per
 stage (``[preprocess]``, ``[normals]``, ``[segmentation]``, ``[completion]``, ``[sampling]``, ``[contacts]``, ``[collision]``,
-``[robustness]``, ``[ranking]``) and an optional ``[gripper]`` table; unknown keys and values of the
+``[robustness]``, ``[holding]``, ``[ranking]``) and an optional ``[gripper]`` table; unknown keys and values of the
 wrong type are refused by name (:func:`normalgrasp.configfile.checked`).
 """
 

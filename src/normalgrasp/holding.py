@@ -97,8 +97,10 @@ def contact_area(points_pad: np.ndarray) -> float:
     """Area (m^2) covered by ``points_pad (n, 2)``, points projected on the pad face (m)."""
     if len(points_pad) == 0:
         return 0.0
-    cells = np.unique(np.floor(points_pad / PATCH_CELL).astype(np.int64), axis=0)
-    return float(len(cells) * PATCH_CELL ** 2)
+    cells = np.floor(points_pad / PATCH_CELL).astype(np.int64)
+    cells -= cells.min(axis=0)
+    keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]  # one integer per cell
+    return float(len(np.unique(keys)) * PATCH_CELL ** 2)
 
 
 def gravity_lever(grasp2world: np.ndarray, contacts_world: np.ndarray, centre_of_mass_world: np.ndarray,

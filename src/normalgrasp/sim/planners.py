@@ -42,6 +42,7 @@ class Plan:
     friction_cone : (k,) fraction of the held perturbed poses inside the friction cone (NaN: unknown)
     contact_areas : (k, 2) m^2, each pad's face covered by contact points (NaN: unknown)
     gravity_levers : (k,) m, gravity's lever arm about the grasp axis (NaN: unknown)
+    holding : (k,) the chance friction holds the object's weight (:mod:`normalgrasp.holding`; NaN: unknown)
     """
 
     grasps2world: np.ndarray
@@ -56,10 +57,12 @@ class Plan:
     friction_cone: "np.ndarray | None" = None
     contact_areas: "np.ndarray | None" = None
     gravity_levers: "np.ndarray | None" = None
+    holding: "np.ndarray | None" = None
 
     def __post_init__(self):
         n = len(self.openings)
-        for name, shape in (("friction_cone", (n,)), ("contact_areas", (n, 2)), ("gravity_levers", (n,))):
+        for name, shape in (("friction_cone", (n,)), ("contact_areas", (n, 2)), ("gravity_levers", (n,)),
+                            ("holding", (n,))):
             if getattr(self, name) is None:
                 setattr(self, name, np.full(shape, np.nan))
 
@@ -108,7 +111,7 @@ def _detector(cloud: SensedCloud, config: DetectorConfig, count: int) -> Plan:
     guessed = getattr(result, "guessed_contacts", np.zeros(n, bool))
     return Plan(result.grasps2world[:k], result.openings[:k], result.scores[:k], result.bands[:k], result.reason, seconds,
                 robustness[:k], guessed[:k], result.widths[:k], result.friction_cone[:k], result.contact_areas[:k],
-                result.gravity_levers[:k])
+                result.gravity_levers[:k], result.holding[:k])
 
 
 def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.random.Generator) -> Plan:

@@ -193,7 +193,7 @@ def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "nor
 def holding_fields(grasps: Plan, r: int) -> dict:
     """The attempt record's description of planned grasp ``r``, for the analysis of why grasps
     fail: ``grasp2world`` (4 x 4, m), ``friction_cone`` (fraction), ``contact_areas_mm2`` (left,
-    right pad), ``gravity_lever_mm``; None where the planner does not know them."""
+    right pad), ``gravity_lever_mm``, ``holding``; None where the planner does not know them."""
     def value(x, scale=1.0, digits=4):
         x = float(x)
         return None if np.isnan(x) else round(scale * x, digits)
@@ -201,7 +201,8 @@ def holding_fields(grasps: Plan, r: int) -> dict:
     return {"grasp2world": np.round(grasps.grasps2world[r], 5).tolist(),
             "friction_cone": value(grasps.friction_cone[r]),
             "contact_areas_mm2": [value(a, 1e6, 1) for a in grasps.contact_areas[r]],
-            "gravity_lever_mm": value(grasps.gravity_levers[r], 1e3, 2)}
+            "gravity_lever_mm": value(grasps.gravity_levers[r], 1e3, 2),
+            "holding": value(grasps.holding[r])}
 
 
 def execution_errors(seed, params: SimParams, attempts: int) -> list:
