@@ -252,6 +252,15 @@ def test_a_long_bar_is_held_near_its_middle_where_lifting_cannot_turn_it():
     assert {g["holding"] for g in ranked.to_dict()["grasps"]} == set(np.round(ranked.holding, 9))
 
 
+def test_without_a_table_gravity_is_unknown_so_holding_is_not_claimed():
+    points, normals = scenes.box_surface((0.24, 0.05, 0.05), 0.002, bottom=True)  # an object-only cloud
+    config = DetectorConfig().replace(preprocess={"table": False})
+    result = detect(points, normals, config, viewpoint_world=[0.5, 0.0, 0.6])
+    assert len(result) > 0 and np.all(np.isnan(result.holding))
+    assert all(g["holding"] is None for g in result.to_dict()["grasps"])
+    assert np.all(np.diff(result.robust_scores) <= 1e-12)  # ranked by the robust score alone
+
+
 def test_ranking_by_confidence_orders_by_the_calibrated_success_rate():
     from normalgrasp.errors import ConfigError
 

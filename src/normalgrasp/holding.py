@@ -23,7 +23,8 @@ the grasp will hold the object against gravity. For each returned grasp this sta
   food); ``holding`` is the fraction of that range under which the grasp holds. It is 1 for a
   grasp through the centre of mass, or on large patches, and falls for a grasp near the end of a
   long object or on a rim or an edge, where a real arm's lift turns the object out of the pads.
-  With ``rank`` (default) the ranking multiplies the robust score by it.
+  With ``rank`` (default) the ranking multiplies the robust score by it. Without a table plane
+  the direction of gravity is unknown and ``holding`` is NaN (not ranked on).
 """
 
 from __future__ import annotations

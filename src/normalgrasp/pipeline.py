@@ -248,7 +248,7 @@ def detect(points, normals=None, config: DetectorConfig | None = None, *, units:
     cands = closed.candidates
     checked = _collision(scene, surface, samples, cands, config, report, reachable)
     pool = _robustness(scene, surface, samples, cands, checked.pool, config, report)
-    pool = _holding(surface, samples, cands, pool, config, report)
+    pool = _holding(scene, surface, samples, cands, pool, config, report)
     ranked = _ranking(cands, checked, pool, config, report)
     rejected = checked.rejected(cands, REJECTED_KEPT)
     if not len(ranked):
@@ -449,11 +449,13 @@ def _why_none(checked: Checked, pool: Pool, config: DetectorConfig) -> str:
     return f"ranking: no grasp scores at least {config.ranking.min_score}"
 
 
-def _holding(surface: Surface, samples: Samples, cands: Candidates, pool: Pool, config: DetectorConfig,
+def _holding(scene: Scene, surface: Surface, samples: Samples, cands: Candidates, pool: Pool, config: DetectorConfig,
              report: _Report) -> Pool:
     """Stage 8b: each pool grasp's contacts, contact areas, gravity lever and ``holding``
     (:mod:`normalgrasp.holding`); each pad's contact points found again by
-    :func:`~normalgrasp.contacts.close_one` at the grasp's pose, on the points near its pads."""
+    :func:`~normalgrasp.contacts.close_one` at the grasp's pose, on the points near its pads.
+    Without a table plane the direction of gravity is not known: ``holding`` is NaN (not
+    ranked on), and the lever is taken about the camera's direction, as before."""
     points_world, g = surface.points_world, config.gripper
     best = cands.take(pool.index)
     starts = best.sample_points()
@@ -484,12 +486,13 @@ def _holding(surface: Surface, samples: Samples, cands: Candidates, pool: Pool, 
                 disagree.append(r)
         centroid, volumes[r] = objects[int(pool.object_ids[r])]
         levers[r] = gravity_lever(T, contacts_world[r], T[:3, 3] if centroid is None else centroid, samples.up_world)
-    held = holding(areas, levers, volumes, config.robustness.friction, config.holding)
+    held = (holding(areas, levers, volumes, config.robustness.friction, config.holding) if scene.plane is not None
+            else np.full(k, np.nan))
     if disagree:
         report.warnings.append(f"internal: the reference closing found no contact under a pad of {len(disagree)} "
                                "grasp(s) that the kernel closed on; their contacts are the kernel's, on the closing "
                                "axis (please report it)")
-    report.stage("holding", k, int(np.sum(held >= 0.5)))
+    report.stage("holding", k, int(np.sum(np.nan_to_num(held, nan=1.0) >= 0.5)))
     return dataclasses.replace(pool, contacts_world=contacts_world, contact_areas=areas, gravity_levers=levers,
                                holding=held)
 
