@@ -77,7 +77,7 @@ def test_cli_detect_writes_what_the_library_finds_and_reports_every_stage(name, 
     np.testing.assert_allclose([g["robust_score"] for g in saved["grasps"]], want.robust_scores, atol=1e-8)
     stages = saved["meta"]["stages"]
     assert [s["stage"] for s in stages] == ["load", "preprocess", "normals", "segmentation", "completion", "sampling",
-                                            "contacts", "collision", "robustness", "ranking"]
+                                            "contacts", "collision", "robustness", "holding", "ranking"]
     assert [(s["in"], s["out"]) for s in stages] == [(s["in"], s["out"]) for s in want.report]
     assert stages[-1]["out"] == len(want) and stages[0]["in"] == len(load_cloud(REAL / name))
 
