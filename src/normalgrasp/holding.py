@@ -1,7 +1,8 @@
 """Stage 8b, what holds the object once it is lifted (beyond the thesis; issue 12, item 6).
 
 The score of eqs. 3.2-3.5 measures how well the pads' normals match the surface, not whether
-the grasp will hold the object against gravity. For each returned grasp this stage reports
+the grasp will hold the object against gravity. For each grasp of the ranking pool (the
+robustness stage's spread candidates) this stage finds
 
 * ``contact_areas`` (k, 2), m^2: the area of each pad's face covered by its contact points
   (their projections on the pad plane, counted on a 2 mm grid, so to about a cell around the
