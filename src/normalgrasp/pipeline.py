@@ -420,7 +420,8 @@ def _robustness(scene: Scene, surface: Surface, samples: Samples, cands: Candida
 
 
 def _ranking(cands: Candidates, checked: Checked, pool: Pool, config: DetectorConfig, report: _Report) -> Pool:
-    """The pool re-ranked by ``ranking.key`` and spread: the grasps returned, best first."""
+    """The pool re-ranked by ``ranking.key`` (the robust score times ``holding`` with
+    ``holding.rank``; the 'confidence' key replaces both) and spread: the grasps returned, best first."""
     ranking = config.ranking
     keys = pool.robust_scores
     if config.holding.rank:
