@@ -3,6 +3,7 @@
     python benchmarks/bench_detect.py                 # thesis scale + dense scenes + real captures + reference ratio
     python benchmarks/bench_detect.py --scaling       # also time vs samples and vs cloud size (table + PNG)
     python benchmarks/bench_detect.py --json out.json
+    python benchmarks/bench_detect.py --real-only     # only the real captures, seconds per stage
 
 Prints seconds per stage (median of --repeat runs after one warm-up that compiles the kernels),
 candidates evaluated per second, peak memory (RSS high-water mark of this process) and grasps found.
@@ -35,6 +36,8 @@ from normalgrasp.spatial import build_grid
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
 THESIS_SAMPLES = 19_200
+REAL_CAPTURES = ["gpd/table_mug.pcd", "pcl/table_scene_mug_stereo_textured.pcd"] + [
+    f"6dof_graspnet/{n}.npy" for n in ("blue_mug", "cheezit", "mustard", "sugar")]
 # the tabletop seen closer up at 640 x 480 (the middle of the 1280 x 960 view of --scaling): objects about
 # 0.7 mm apart, as dense as the real captures; and at 960 x 720 over the same field, 0.45 mm apart
 DENSE_SCENES = {"dense scene": dict(width=640, height=480, fx=1050.0), "denser scene": dict(width=960, height=720, fx=1575.0)}
@@ -137,9 +140,13 @@ def main(argv=None) -> int:
     ap.add_argument("--scaling", action="store_true")
     ap.add_argument("--json", default=None)
     ap.add_argument("--png", default="benchmarks/scaling.png")
+    ap.add_argument("--real-only", action="store_true", help="only the real captures, with seconds per stage "
+                    "(to compare two versions of the code in the same hour: PYTHONPATH=OTHER/src)")
     args = ap.parse_args(argv)
     report = {}
     config = DetectorConfig()
+    if args.real_only:
+        return real_stages(config, args.repeat)
     points_camera, camera2world = scenes.tabletop(seed=0)
     with tempfile.TemporaryDirectory() as tmp:
         import open3d as o3d
@@ -175,8 +182,7 @@ def main(argv=None) -> int:
     if REAL.is_dir():
         before = cpu_jiffies()
         report["real"] = {}
-        for name in ["gpd/table_mug.pcd", "pcl/table_scene_mug_stereo_textured.pcd"] + [
-                f"6dof_graspnet/{n}.npy" for n in ("blue_mug", "cheezit", "mustard", "sugar")]:
+        for name in REAL_CAPTURES:
             res = time_file(REAL / name, args.repeat, config)
             report["real"][name] = res
             print(f"{name:<42} {res['points']:>7} pts {res['samples']:>6} samples {res['seconds']['total']:6.3f} s "
@@ -188,6 +194,19 @@ def main(argv=None) -> int:
     print(f"peak memory {report['peak_memory_mb']:.0f} MB")
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1))
+    return 0
+
+
+def real_stages(config, repeat: int) -> int:
+    """Median seconds per stage of each real capture (:func:`time_file`), one row a capture."""
+    if not REAL.is_dir():
+        print(f"no real captures at {REAL}", file=sys.stderr)
+        return 1
+    rows = {name: time_file(REAL / name, repeat, config)["seconds"] for name in REAL_CAPTURES}
+    stages = list(next(iter(rows.values())))
+    print(f"{'capture':<14}" + "".join(f"{k[:10]:>11}" for k in stages))
+    for name, seconds in rows.items():
+        print(f"{Path(name).stem[:13]:<14}" + "".join(f"{seconds[k]:11.3f}" for k in stages))
     return 0
 
 
