@@ -106,12 +106,9 @@ def _detector(cloud: SensedCloud, config: DetectorConfig, count: int) -> Plan:
                     viewpoint_world=cloud.camera2world[:3, 3] if cloud.normals_camera is None else None)
     seconds = time.perf_counter() - t0 + cloud.seconds
     k = min(count, len(result))
-    n = len(result)  # until GraspResult carries them: every grasp robust, no contact guessed
-    robustness = getattr(result, "robustness", np.ones(n))
-    guessed = getattr(result, "guessed_contacts", np.zeros(n, bool))
     return Plan(result.grasps2world[:k], result.openings[:k], result.scores[:k], result.bands[:k], result.reason, seconds,
-                robustness[:k], guessed[:k], result.widths[:k], result.friction_cone[:k], result.contact_areas[:k],
-                result.gravity_levers[:k], result.holding[:k])
+                result.robustness[:k], result.guessed_contacts[:k], result.widths[:k], result.friction_cone[:k],
+                result.contact_areas[:k], result.gravity_levers[:k], result.holding[:k])
 
 
 def _random(cloud: SensedCloud, config: DetectorConfig, count: int, rng: np.random.Generator) -> Plan:
