@@ -290,12 +290,15 @@ def test_a_palm_sweeping_through_the_shadow_behind_a_box_is_rejected():
     from_behind = grasps2world_from_axes(np.array([[0.0, 0.0, 0.05]]), np.array([[0.0, 1.0, 0.0]]), np.array([[-1.0, 0.0, 0.0]]))
     assert palm_occluded(top_down, g, seen, p)[0] == 0.0  # above the top face: space the camera saw to be empty
     assert palm_occluded(from_behind, g, seen, p)[0] > 0.05  # its middle behind the box, below the line of sight over it
-    # every grasp detect returns keeps its palm out of hidden space; without the check some do not
+    # every grasp detect returns keeps its palm out of hidden space; the check rejected candidates
+    # that every other test let through, and without it they stay
     config = DetectorConfig().replace(ranking={"top_k": 30})
     result = detect(points, camera2world=camera2world, config=config)
     assert len(result) and np.all(palm_occluded(result.grasps2world, g, seen, p) == 0.0)
     unchecked = detect(points, camera2world=camera2world, config=config.replace(collision={"palm_max_occluded": 1.0}))
-    assert np.any(palm_occluded(unchecked.grasps2world, g, seen, p) > 0.0)
+    checked_stage, unchecked_stage = (next(s for s in r.report if s["stage"] == "collision") for r in (result, unchecked))
+    assert checked_stage["palm_in_occluded_space"] > 0 and unchecked_stage["palm_in_occluded_space"] == 0
+    assert unchecked_stage["out"] == checked_stage["out"] + checked_stage["palm_in_occluded_space"]
 
 
 def test_the_pixel_pitch_comes_from_the_cloud_spacing():
