@@ -104,6 +104,7 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(up, e1)
     hidden = free_space
+    frame = np.stack([e1, e2, up], axis=1)  # voxels in the frame of the table and the line of sight
     out_p, out_n, out_id = [], [], []
     for obj in np.unique(object_ids[object_ids >= 0]):
         members = object_ids == obj
@@ -116,13 +117,16 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
             elevation = max(np.arcsin(min(1.0, -(sight @ up) / np.linalg.norm(sight))), np.radians(20))
             lo, hi = lo - [0.0, edge], hi + [edge / np.sin(elevation), edge]
         centre = 0.5 * (lo[0] + hi[0]) * e1 + 0.5 * (lo[1] + hi[1]) * e2
-        m = n - 2 * (n - np.outer(n @ up, up))  # normals turned half a turn about the vertical
+        # the guess ends thinned to one point per voxel: turning more than one per half voxel
+        # only costs time (a dense camera's view holds ten times as many)
+        src = _first_per_voxel(p, frame, free_space.camera, 0.5 * params.voxel) if params.voxel > 0 else slice(None)
+        m = n[src] - 2 * (n[src] - np.outer(n[src] @ up, up))  # normals turned half a turn about the vertical
         # no deeper than wide, and no gap: the turned copy's nearest point may not lie beyond the
         # farthest point seen (an object's hidden back joins its visible front)
         deepest = min(max(0.0, 0.5 * ((hi[1] - lo[1]) - (hi[0] - lo[0]))), 0.5 * (hi[0] - lo[0]))
         best_q, best_keep = None, None
         for shift in np.arange(0.0, deepest + 1e-9, SHIFT_STEP) if deepest > 0 else [0.0]:
-            q = _turn(p, centre + shift * e1, up)
+            q = _turn(p[src], centre + shift * e1, up)
             keep = hidden(q)
             if best_keep is None:
                 floor = 1.0 - keep.mean()
@@ -143,15 +147,22 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
             out_id.append(np.full(int(keep.sum()), obj))
     q, m, ids = np.concatenate(out_p), np.concatenate(out_n), np.concatenate(out_id)
     if params.voxel > 0 and len(q):
-        # voxels in the frame of the table and the line of sight, so that moving the scene moves them too
-        local = (q - free_space.camera) @ np.stack([e1, e2, up], axis=1)
-        ijk = np.floor(local / params.voxel).astype(np.int64)
-        ijk -= ijk.min(axis=0)
-        dims = ijk.max(axis=0) + 1
-        _, first = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True)
-        first = np.sort(first)
+        first = _first_per_voxel(q, frame, free_space.camera, params.voxel)
         q, m, ids = q[first], m[first], ids[first]
     return q, m, ids
+
+
+def _first_per_voxel(points_world, frame, origin_world, size: float) -> np.ndarray:
+    """Rows of ``points_world (n, 3)`` (ascending), the first of each voxel of edge ``size`` (m) in
+    the axes ``frame (3, 3)`` (columns) from ``origin_world``: moving the scene with the camera
+    moves the voxels with it."""
+    if not len(points_world):
+        return np.zeros(0, np.int64)
+    ijk = np.floor((points_world - origin_world) @ frame / size).astype(np.int64)
+    ijk -= ijk.min(axis=0)
+    dims = ijk.max(axis=0) + 1
+    _, first = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True)
+    return np.sort(first)
 
 
 SHIFT_STEP = 0.002  # m, steps of the search for the far side
