@@ -440,3 +440,37 @@ def test_walls_stand_at_the_outline_not_in_the_gaps_between_sparse_samples():
     hole_w, hole_n = w[in_hole & ~at_side], wn[in_hole & ~at_side]
     towards = np.array([0.0, 0.02, 0.0]) - hole_w
     assert np.mean(np.sum(hole_n[:, :2] * towards[:, :2], axis=1) > 0) > 0.8
+
+
+def test_the_guess_is_as_dense_from_a_dense_camera_as_from_a_sparse_one():
+    """Completion's guess is thinned to one point per voxel, and made from one seen point per half
+    voxel: a camera with three times the pixels across (nine times the points) guesses at most a
+    little more (it samples the voxels of the same faces more fully), not nine times as much."""
+    import open3d as o3d
+
+    box = scenes.box_mesh((0.05, 0.07, 0.10))
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    camera2world = scenes.look_at((-0.55, 0.0, 0.45), [0, 0, 0.05])
+    added, seen = {}, {}
+    for fx, size in ((525.0, (640, 480)), (1575.0, (1920, 1440))):
+        points = scenes.render_depth([box, table], camera2world, width=size[0], height=size[1], fx=fx, fy=fx,
+                                     noise_at_1m=0.001, rng=0)
+        result = detect(points, camera2world=camera2world)
+        added[fx] = next(s for s in result.report if s["stage"] == "completion")["added"]
+        seen[fx] = len(points)
+    assert seen[1575.0] > 7 * seen[525.0]
+    assert 300 < added[525.0] < added[1575.0] < 1.5 * added[525.0], added
+
+
+def test_first_per_voxel_keeps_the_first_point_of_each_voxel_in_the_scene_frame():
+    from normalgrasp.completion import _first_per_voxel
+    from normalgrasp.frames import rotation_matrices
+
+    g = np.arange(0.0, 0.012, 0.001)
+    points = np.stack(np.meshgrid(g, g, [0.0], indexing="ij"), axis=-1).reshape(-1, 3) + 0.0005
+    rows = _first_per_voxel(points, np.eye(3), np.zeros(3), 0.003)
+    assert len(rows) == 16 and np.all(np.diff(rows) > 0)  # 4 x 4 voxels of 3 mm, first rows first
+    assert np.allclose(points[rows][:, :2] % 0.003, 0.0005)  # the first (lowest) point of each voxel
+    turn = rotation_matrices(np.array([[0.3, -0.2, 1.1]]))[0]
+    moved = points @ turn.T + [0.4, -0.1, 0.2]  # the scene and its frame moved together: the same rows
+    assert np.array_equal(_first_per_voxel(moved, turn, np.array([0.4, -0.1, 0.2]), 0.003), rows)
