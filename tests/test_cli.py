@@ -116,10 +116,13 @@ def test_millimetre_cloud_suggests_units(box_file, tmp_path):
     np.save(metres, data[:, :3])
     out = tmp_path / "g.json"
     check_fails(run("detect", mm, "-o", out), out, "--units mm")
-    proc = run("detect", mm, "-o", out, "--units", "mm", "--quiet")
+    # the box's every face is sampled: a complete cloud, declared so (a single view's guessed far
+    # side would stand beside faces it already has)
+    proc = run("detect", mm, "-o", out, "--units", "mm", "--complete", "--quiet")
     assert proc.returncode == 0, proc.stderr
     poses = [g["pose"] for g in json.loads(out.read_text())["grasps"]]
-    np.testing.assert_allclose(poses, library_result(metres).grasps2world, atol=1e-6)  # the grasps of the metre cloud
+    assert len(poses)
+    np.testing.assert_allclose(poses, library_result(metres, complete=True).grasps2world, atol=1e-6)  # the metre cloud's
 
 
 def test_truncated_pcd(tmp_path):
