@@ -120,7 +120,7 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
         # the guess ends thinned to one point per voxel: turning more than one per half voxel
         # only costs time (a dense camera's view holds ten times as many)
         src = _first_per_voxel(p, frame, free_space.camera, 0.5 * params.voxel) if params.voxel > 0 else slice(None)
-        m = n[src] - 2 * (n[src] - np.outer(n[src] @ up, up))  # normals turned half a turn about the vertical
+        m = n[src] - 2 * (n[src] - np.outer(n[src] @ up, up))  # their normals turned half a turn about the vertical
         # no deeper than wide, and no gap: the turned copy's nearest point may not lie beyond the
         # farthest point seen (an object's hidden back joins its visible front)
         deepest = min(max(0.0, 0.5 * ((hi[1] - lo[1]) - (hi[0] - lo[0]))), 0.5 * (hi[0] - lo[0]))
@@ -177,8 +177,9 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     the horizontal axes ``e1``, ``e2`` from ``origin_world`` (the camera: moving the scene moves
     the cells with it); a cell is the object's where a point stands more than a
     cell above the table. At every edge of the footprint (a cell of the object beside one that is
-    not, after the footprint's gaps of up to two cells are closed, :func:`_closed`), a column of points is guessed from a cell above the table up to the cell's highest point,
-    at the outermost point of the cell on that side, every ``cell`` m. Its normal is horizontal,
+    not, once the footprint's gaps of up to two cells are closed, :func:`_closed`), a column of
+    points is guessed from a cell above the table up to the cell's highest point, at the
+    outermost point of the cell on that side, every ``cell`` m. Its normal is horizontal,
     away from the footprint's neighbouring empty cells. What stands on a table rests on it: a
     seen top hides the sides beneath it when the camera looks along them (a box's long sides seen
     end-on), and a pad placed there meets them.
@@ -228,7 +229,8 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
             continue
         base = origin_world + at[:, :1] * e1 + at[:, 1:] * e2
         base = base - plane.height(base)[:, None] * up  # on the table
-        rise = cell + np.concatenate([np.arange(k) for k in levels]) * cell
+        step = np.arange(levels.sum()) - np.repeat(np.cumsum(levels) - levels, levels)  # 0, 1, .. in each column
+        rise = cell + step * cell
         out_p.append(np.repeat(base, levels, axis=0) + rise[:, None] * up[None])
         out_n.append(np.repeat(normal_2d[:, :1] * e1 + normal_2d[:, 1:] * e2, levels, axis=0))
     if not out_p:
@@ -241,7 +243,7 @@ def _closed(occupied):
     a 3 x 3 square). A cloud about as sparse as the cells (the benchmark's views of 2-3 mm, in
     3 mm cells) leaves cells empty inside an object's footprint; that is a gap between the samples,
     not in the object, and a wall guessed at its edge would stand inside the object (session 12:
-    on the benchmark's single views two thirds of the walls did, 6-8 mm deep, docs/method.md
+    7,652 of the 9,657 wall points of a sugar box's view in the benchmark did, docs/method.md
     departure 32). A real hole or bay (a mug's inside, a handle's loop) wider than two cells stays."""
     from scipy.ndimage import binary_closing
 
