@@ -412,36 +412,6 @@ def test_walls_stand_only_where_the_camera_could_not_see():
     assert not np.any(guessed[:, 0] < -0.0875 - 0.004)
 
 
-def test_walls_stand_at_the_outline_not_in_the_gaps_between_sparse_samples():
-    """A box top sampled about as sparsely as the walls' cells leaves empty cells inside the
-    footprint; the walls stand only at the box's sides, and a real hole (15 mm) keeps its own."""
-    from normalgrasp.completion import walls
-    from normalgrasp.preprocess import Plane
-
-    rng = np.random.default_rng(0)
-    cell = 0.003
-    u, v = np.meshgrid(np.arange(-0.030, 0.030, 0.0028), np.arange(-0.045, 0.045, 0.0028), indexing="ij")
-    top = np.stack([u.ravel(), v.ravel(), np.full(u.size, 0.04)], axis=1)
-    top[:, :2] += rng.uniform(-0.0008, 0.0008, (len(top), 2))
-    top = top[rng.random(len(top)) > 0.15]  # dropped returns
-    hole = (np.abs(top[:, 0]) < 0.0075) & (np.abs(top[:, 1] - 0.02) < 0.0075)
-    top = top[~hole]
-    ij = np.floor((top[:, :2] - top[:, :2].min(axis=0)) / cell).astype(int)
-    grid = np.zeros(ij.max(axis=0) + 1, bool)
-    grid[ij[:, 0], ij[:, 1]] = True
-    assert (~grid[2:-2, 2:-2]).sum() > 40  # gaps inside the footprint, besides the hole's ~25 cells
-    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
-    w, wn = walls(top, plane, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]), cell)
-    at_side = (np.abs(np.abs(w[:, 0]) - 0.030) < 1.5 * cell) | (np.abs(np.abs(w[:, 1]) - 0.045) < 1.5 * cell)
-    in_hole = (np.abs(w[:, 0]) < 0.0075 + 1.5 * cell) & (np.abs(w[:, 1] - 0.02) < 0.0075 + 1.5 * cell)
-    assert np.all(at_side | in_hole), w[~(at_side | in_hole)][:5]
-    assert in_hole.sum() > 20 and at_side.sum() > 200
-    # the hole's walls face into it
-    hole_w, hole_n = w[in_hole & ~at_side], wn[in_hole & ~at_side]
-    towards = np.array([0.0, 0.02, 0.0]) - hole_w
-    assert np.mean(np.sum(hole_n[:, :2] * towards[:, :2], axis=1) > 0) > 0.8
-
-
 def test_the_guess_is_as_dense_from_a_dense_camera_as_from_a_sparse_one():
     """Completion's guess is thinned to one point per voxel, and made from one seen point per half
     voxel: a camera with three times the pixels across (nine times the points) guesses at most a

@@ -177,9 +177,8 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     the horizontal axes ``e1``, ``e2`` from ``origin_world`` (the camera: moving the scene moves
     the cells with it); a cell is the object's where a point stands more than a
     cell above the table. At every edge of the footprint (a cell of the object beside one that is
-    not, once the footprint's gaps of up to two cells are closed, :func:`_closed`), a column of
-    points is guessed from a cell above the table up to the cell's highest point, at the
-    outermost point of the cell on that side, every ``cell`` m. Its normal is horizontal,
+    not), a column of points is guessed from a cell above the table up to the cell's highest
+    point, at the outermost point of the cell on that side, every ``cell`` m. Its normal is horizontal,
     away from the footprint's neighbouring empty cells. What stands on a table rests on it: a
     seen top hides the sides beneath it when the camera looks along them (a box's long sides seen
     end-on), and a pad placed there meets them.
@@ -209,8 +208,7 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
         np.maximum.at(most[axis], flat, uv[:, axis])
         np.minimum.at(least[axis], flat, uv[:, axis])
     steps = [(1, 0), (-1, 0), (0, 1), (0, -1)]
-    solid = _closed(occupied)
-    sides = [cells[~solid[cells[:, 0] + di, cells[:, 1] + dj]] for di, dj in steps]
+    sides = [cells[~occupied[cells[:, 0] + di, cells[:, 1] + dj]] for di, dj in steps]
     outline = Outline(np.unique(np.concatenate(sides), axis=0))
     out_p, out_n = [], []
     for (di, dj), edge in zip(steps, sides):
@@ -236,19 +234,6 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     if not out_p:
         return np.zeros((0, 3)), np.zeros((0, 3))
     return np.concatenate(out_p), np.concatenate(out_n)
-
-
-def _closed(occupied):
-    """``occupied (i, j)`` bool with its gaps of up to two cells closed (a morphological closing by
-    a 3 x 3 square). A cloud about as sparse as the cells (the benchmark's views of 2-3 mm, in
-    3 mm cells) leaves cells empty inside an object's footprint; that is a gap between the samples,
-    not in the object, and a wall guessed at its edge would stand inside the object (session 12:
-    7,652 of the 9,657 wall points of a sugar box's view in the benchmark did, docs/method.md
-    departure 32). A real hole or bay (a mug's inside, a handle's loop) wider than two cells stays."""
-    from scipy.ndimage import binary_closing
-
-    padded = np.pad(occupied, 2)
-    return binary_closing(padded, structure=np.ones((3, 3), bool))[2:-2, 2:-2] | occupied
 
 
 OUTLINE_RADIUS = 3  # cells, the reach of the line fitted to an outline to give its sides' normals
