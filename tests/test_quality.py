@@ -413,9 +413,9 @@ def test_walls_stand_only_where_the_camera_could_not_see():
 
 
 def test_the_guess_is_as_dense_from_a_dense_camera_as_from_a_sparse_one():
-    """Completion's guess is thinned to one point per voxel, and made from one seen point per half
-    voxel: a camera with three times the pixels across (nine times the points) guesses at most a
-    little more (it samples the voxels of the same faces more fully), not nine times as much."""
+    """Completion's guess is thinned to one point per voxel: a camera with three times the pixels
+    across (nine times the points) guesses about as many points (within a half either way: it
+    samples the same faces' voxels differently), not nine times as many."""
     import open3d as o3d
 
     box = scenes.box_mesh((0.05, 0.07, 0.10))
@@ -429,7 +429,7 @@ def test_the_guess_is_as_dense_from_a_dense_camera_as_from_a_sparse_one():
         added[fx] = next(s for s in result.report if s["stage"] == "completion")["added"]
         seen[fx] = len(points)
     assert seen[1575.0] > 7 * seen[525.0]
-    assert 300 < added[525.0] < added[1575.0] < 1.5 * added[525.0], added
+    assert added[525.0] > 300 and 0.67 * added[525.0] < added[1575.0] < 1.5 * added[525.0], added
 
 
 def test_first_per_voxel_keeps_the_first_point_of_each_voxel_in_the_scene_frame():

@@ -117,16 +117,13 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
             elevation = max(np.arcsin(min(1.0, -(sight @ up) / np.linalg.norm(sight))), np.radians(20))
             lo, hi = lo - [0.0, edge], hi + [edge / np.sin(elevation), edge]
         centre = 0.5 * (lo[0] + hi[0]) * e1 + 0.5 * (lo[1] + hi[1]) * e2
-        # the guess ends thinned to one point per voxel: turning more than one per half voxel
-        # only costs time (a dense camera's view holds ten times as many)
-        src = _first_per_voxel(p, frame, free_space.camera, 0.5 * params.voxel) if params.voxel > 0 else slice(None)
-        m = n[src] - 2 * (n[src] - np.outer(n[src] @ up, up))  # their normals turned half a turn about the vertical
+        m = n - 2 * (n - np.outer(n @ up, up))  # normals turned half a turn about the vertical
         # no deeper than wide, and no gap: the turned copy's nearest point may not lie beyond the
         # farthest point seen (an object's hidden back joins its visible front)
         deepest = min(max(0.0, 0.5 * ((hi[1] - lo[1]) - (hi[0] - lo[0]))), 0.5 * (hi[0] - lo[0]))
         best_q, best_keep = None, None
         for shift in np.arange(0.0, deepest + 1e-9, SHIFT_STEP) if deepest > 0 else [0.0]:
-            q = _turn(p[src], centre + shift * e1, up)
+            q = _turn(p, centre + shift * e1, up)
             keep = hidden(q)
             if best_keep is None:
                 floor = 1.0 - keep.mean()
@@ -226,7 +223,9 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
         if not len(levels):
             continue
         base = origin_world + at[:, :1] * e1 + at[:, 1:] * e2
-        base = base - plane.height(base)[:, None] * up  # on the table
+        # on the table; each row's height on its own, as the loop this replaced took it: a batched
+        # product may round differently, and the golden grasps (tests/test_same_grasps.py) stay exact
+        base = base - np.array([plane.height(b[None])[0] for b in base])[:, None] * up
         step = np.arange(levels.sum()) - np.repeat(np.cumsum(levels) - levels, levels)  # 0, 1, .. in each column
         rise = cell + step * cell
         out_p.append(np.repeat(base, levels, axis=0) + rise[:, None] * up[None])
