@@ -430,17 +430,3 @@ def test_the_guess_is_as_dense_from_a_dense_camera_as_from_a_sparse_one():
         seen[fx] = len(points)
     assert seen[1575.0] > 7 * seen[525.0]
     assert added[525.0] > 300 and 0.67 * added[525.0] < added[1575.0] < 1.5 * added[525.0], added
-
-
-def test_first_per_voxel_keeps_the_first_point_of_each_voxel_in_the_scene_frame():
-    from normalgrasp.completion import _first_per_voxel
-    from normalgrasp.frames import rotation_matrices
-
-    g = np.arange(0.0, 0.012, 0.001)
-    points = np.stack(np.meshgrid(g, g, [0.0], indexing="ij"), axis=-1).reshape(-1, 3) + 0.0005
-    rows = _first_per_voxel(points, np.eye(3), np.zeros(3), 0.003)
-    assert len(rows) == 16 and np.all(np.diff(rows) > 0)  # 4 x 4 voxels of 3 mm, first rows first
-    assert np.allclose(points[rows][:, :2] % 0.003, 0.0005)  # the first (lowest) point of each voxel
-    turn = rotation_matrices(np.array([[0.3, -0.2, 1.1]]))[0]
-    moved = points @ turn.T + [0.4, -0.1, 0.2]  # the scene and its frame moved together: the same rows
-    assert np.array_equal(_first_per_voxel(moved, turn, np.array([0.4, -0.1, 0.2]), 0.003), rows)

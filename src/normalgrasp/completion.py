@@ -104,7 +104,6 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(up, e1)
     hidden = free_space
-    frame = np.stack([e1, e2, up], axis=1)  # voxels in the frame of the table and the line of sight
     out_p, out_n, out_id = [], [], []
     for obj in np.unique(object_ids[object_ids >= 0]):
         members = object_ids == obj
@@ -144,22 +143,15 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
             out_id.append(np.full(int(keep.sum()), obj))
     q, m, ids = np.concatenate(out_p), np.concatenate(out_n), np.concatenate(out_id)
     if params.voxel > 0 and len(q):
-        first = _first_per_voxel(q, frame, free_space.camera, params.voxel)
+        # voxels in the frame of the table and the line of sight, so that moving the scene moves them too
+        local = (q - free_space.camera) @ np.stack([e1, e2, up], axis=1)
+        ijk = np.floor(local / params.voxel).astype(np.int64)
+        ijk -= ijk.min(axis=0)
+        dims = ijk.max(axis=0) + 1
+        _, first = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True)
+        first = np.sort(first)
         q, m, ids = q[first], m[first], ids[first]
     return q, m, ids
-
-
-def _first_per_voxel(points_world, frame, origin_world, size: float) -> np.ndarray:
-    """Rows of ``points_world (n, 3)`` (ascending), the first of each voxel of edge ``size`` (m) in
-    the axes ``frame (3, 3)`` (columns) from ``origin_world``: moving the scene with the camera
-    moves the voxels with it."""
-    if not len(points_world):
-        return np.zeros(0, np.int64)
-    ijk = np.floor((points_world - origin_world) @ frame / size).astype(np.int64)
-    ijk -= ijk.min(axis=0)
-    dims = ijk.max(axis=0) + 1
-    _, first = np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True)
-    return np.sort(first)
 
 
 SHIFT_STEP = 0.002  # m, steps of the search for the far side
@@ -174,8 +166,8 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     the horizontal axes ``e1``, ``e2`` from ``origin_world`` (the camera: moving the scene moves
     the cells with it); a cell is the object's where a point stands more than a
     cell above the table. At every edge of the footprint (a cell of the object beside one that is
-    not), a column of points is guessed from a cell above the table up to the cell's highest
-    point, at the outermost point of the cell on that side, every ``cell`` m. Its normal is horizontal,
+    not), a column of points is guessed from a cell above the table up to the cell's highest point,
+    at the outermost point of the cell on that side, every ``cell`` m. Its normal is horizontal,
     away from the footprint's neighbouring empty cells. What stands on a table rests on it: a
     seen top hides the sides beneath it when the camera looks along them (a box's long sides seen
     end-on), and a pad placed there meets them.
@@ -196,40 +188,33 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     np.maximum.at(top, flat, h)
     occupied = np.isfinite(top).reshape(dims)
     cells = np.argwhere(occupied)
-    # per cell: its points' mean, and their outermost along each axis both ways
-    count = np.maximum(np.bincount(flat, minlength=len(top)), 1)
-    mean = np.stack([np.bincount(flat, uv[:, 0], len(top)), np.bincount(flat, uv[:, 1], len(top))], axis=1) / count[:, None]
-    most = np.full((2, len(top)), -np.inf)  # max of u, max of v
-    least = np.full((2, len(top)), np.inf)
-    for axis in (0, 1):
-        np.maximum.at(most[axis], flat, uv[:, axis])
-        np.minimum.at(least[axis], flat, uv[:, axis])
+    out_p, out_n = [], []
+    order = np.argsort(flat, kind="stable")
+    sorted_flat = flat[order]
     steps = [(1, 0), (-1, 0), (0, 1), (0, -1)]
     sides = [cells[~occupied[cells[:, 0] + di, cells[:, 1] + dj]] for di, dj in steps]
     outline = Outline(np.unique(np.concatenate(sides), axis=0))
-    out_p, out_n = [], []
     for (di, dj), edge in zip(steps, sides):
         if not len(edge):
             continue
         ids = edge[:, 0] * dims[1] + edge[:, 1]
-        # a column at the outermost point of each edge cell on this side, at the cell's mean across it
+        # the outermost point of each edge cell on this side, and the cell's mean across it
         axis = 0 if di else 1
-        at = mean[ids]
-        at[:, axis] = (most if (di or dj) > 0 else least)[axis, ids]
-        levels = np.maximum(0, np.ceil((top[ids] - 0.5 * cell - cell) / cell)).astype(np.int64)  # np.arange's count
+        sign = di or dj
+        starts = np.searchsorted(sorted_flat, ids)
+        ends = np.searchsorted(sorted_flat, ids, side="right")
         normal_2d = _outline_normals(edge, outline, np.array([di, dj], float))
-        keep = levels > 0
-        at, levels, normal_2d = at[keep], levels[keep], normal_2d[keep]
-        if not len(levels):
-            continue
-        base = origin_world + at[:, :1] * e1 + at[:, 1:] * e2
-        # on the table; each row's height on its own, as the loop this replaced took it: a batched
-        # product may round differently, and the golden grasps (tests/test_same_grasps.py) stay exact
-        base = base - np.array([plane.height(b[None])[0] for b in base])[:, None] * up
-        step = np.arange(levels.sum()) - np.repeat(np.cumsum(levels) - levels, levels)  # 0, 1, .. in each column
-        rise = cell + step * cell
-        out_p.append(np.repeat(base, levels, axis=0) + rise[:, None] * up[None])
-        out_n.append(np.repeat(normal_2d[:, :1] * e1 + normal_2d[:, 1:] * e2, levels, axis=0))
+        for c in range(len(edge)):
+            members = order[starts[c]:ends[c]]
+            at = uv[members].mean(axis=0)
+            at[axis] = sign * np.max(sign * uv[members, axis])
+            levels = np.arange(cell, top[ids[c]] - 0.5 * cell, cell)
+            if not len(levels):
+                continue
+            base = origin_world + at[0] * e1 + at[1] * e2
+            base = base - plane.height(base[None])[0] * up  # on the table
+            out_p.append(base[None] + levels[:, None] * up[None])
+            out_n.append(np.repeat((normal_2d[c, 0] * e1 + normal_2d[c, 1] * e2)[None], len(levels), axis=0))
     if not out_p:
         return np.zeros((0, 3)), np.zeros((0, 3))
     return np.concatenate(out_p), np.concatenate(out_n)
@@ -258,40 +243,17 @@ def _outline_normals(edge, outline: Outline, side):
     from scipy.spatial import cKDTree
 
     normals = np.tile(side, (len(edge), 1))
-    across, count = _across_lines(edge, edge, cKDTree(edge))
-    few = np.flatnonzero(count < 3)
-    if len(few):
-        across[few], count[few] = _across_lines(edge[few], outline.cells, outline.tree)
-    facing = across @ side
-    ok = (count >= 3) & (np.abs(facing) >= 1e-9)  # else no line across the side to trust
-    normals[ok] = np.where(facing[ok, None] > 0, across[ok], -across[ok])
+    for c, near in enumerate(cKDTree(edge).query_ball_point(edge, OUTLINE_RADIUS)):
+        pts = edge[near] if len(near) >= 3 else outline.cells[outline.tree.query_ball_point(edge[c], OUTLINE_RADIUS)]
+        if len(pts) < 3:
+            continue
+        d = pts - pts.mean(axis=0)
+        _, vectors = np.linalg.eigh(d.T @ d)
+        n = vectors[:, 0]  # across the line: the least spread direction
+        if abs(n @ side) < 1e-9:
+            continue  # the cells run along the side: no line across it to trust
+        normals[c] = n if n @ side > 0 else -n
     return normals
-
-
-def _across_lines(queries, cells, tree):
-    """For each of ``queries (m, 2)`` (cells), the unit direction ``(m, 2)`` across the line through
-    the ``cells (k, 2)`` (with their KD-tree ``tree``) within OUTLINE_RADIUS of it (the least spread
-    direction of their scatter, from its exact integer sums), and how many there are ``(m,)``."""
-    lists = tree.query_ball_point(queries, OUTLINE_RADIUS)
-    count = np.fromiter(map(len, lists), np.int64, len(lists))
-    out = np.zeros((len(queries), 2))
-    if not count.any():
-        return out, count
-    owner = np.repeat(np.arange(len(queries)), count)
-    near = cells[np.concatenate([np.asarray(i, np.int64) for i in lists])].astype(float)
-    sums = [np.bincount(owner, w, len(queries)) for w in (near[:, 0], near[:, 1], near[:, 0] ** 2,
-                                                          near[:, 0] * near[:, 1], near[:, 1] ** 2)]
-    sx, sy, sxx, sxy, syy = sums
-    a, b, c = count * sxx - sx * sx, count * sxy - sx * sy, count * syy - sy * sy  # count^2 times the scatter
-    smallest = 0.5 * ((a + c) - np.sqrt((a - c) ** 2 + 4 * b * b))
-    v1 = np.stack([b, smallest - a], axis=1)
-    v2 = np.stack([smallest - c, b], axis=1)
-    v = np.where((np.sum(v1 * v1, axis=1) >= np.sum(v2 * v2, axis=1))[:, None], v1, v2)
-    straight = b == 0  # along an axis: the axis of the smaller spread (x on a tie, as eigh gives)
-    v[straight] = np.where((a[straight] <= c[straight])[:, None], [1.0, 0.0], [0.0, 1.0])
-    norm = np.linalg.norm(v, axis=1)
-    out[norm > 0] = v[norm > 0] / norm[norm > 0, None]
-    return out, count
 
 
 def _drop_seen(seen_world, guessed_world, keep, radius: float) -> None:
