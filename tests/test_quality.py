@@ -52,13 +52,14 @@ def test_fingers_keep_their_margin_but_not_from_their_own_contacts():
     assert halves[0, 0, 0] == pytest.approx(bare_h[0, 0, 0] + p.palm_margin)
 
 
-def _box_view(size=(0.05, 0.07, 0.10), eye=(-0.55, 0.0, 0.45)):
+def _box_view(size=(0.05, 0.07, 0.10), eye=(-0.55, 0.0, 0.45), **camera):
+    """A box on a table, seen from ``eye``; ``camera``: :func:`scenes.render_depth`'s image size and focal lengths."""
     box = scenes.box_mesh(size)
     import open3d as o3d
 
     table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
     camera2world = scenes.look_at(eye, [0, 0, 0.05])
-    return scenes.render_depth([box, table], camera2world, noise_at_1m=0.001, rng=0), camera2world
+    return scenes.render_depth([box, table], camera2world, noise_at_1m=0.001, rng=0, **camera), camera2world
 
 
 def test_a_far_pad_on_the_hidden_back_is_marked_guessed_and_scored_as_a_guess():
@@ -416,15 +417,9 @@ def test_the_guess_is_as_dense_from_a_dense_camera_as_from_a_sparse_one():
     """Completion's guess is thinned to one point per voxel: a camera with three times the pixels
     across (nine times the points) guesses about as many points (within a half either way: it
     samples the same faces' voxels differently), not nine times as many."""
-    import open3d as o3d
-
-    box = scenes.box_mesh((0.05, 0.07, 0.10))
-    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
-    camera2world = scenes.look_at((-0.55, 0.0, 0.45), [0, 0, 0.05])
     added, seen = {}, {}
     for fx, size in ((525.0, (640, 480)), (1575.0, (1920, 1440))):
-        points = scenes.render_depth([box, table], camera2world, width=size[0], height=size[1], fx=fx, fy=fx,
-                                     noise_at_1m=0.001, rng=0)
+        points, camera2world = _box_view(width=size[0], height=size[1], fx=fx, fy=fx)
         result = detect(points, camera2world=camera2world)
         added[fx] = next(s for s in result.report if s["stage"] == "completion")["added"]
         seen[fx] = len(points)
