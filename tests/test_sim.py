@@ -348,3 +348,29 @@ def test_a_grasp_with_little_room_fails_under_execution_error_and_holds_without(
     off = scene_with_box()
     out = execute(off, with_error(pose, np.array([0.005, 0.0, 0.0]), np.zeros(3)), opening)
     assert out.reason == "collision on approach", out
+
+
+def test_the_unseen_objects_load_as_their_primitives_with_their_masses(tmp_path):
+    """benchmarks/make_unseen_objects.py: each object's collision parts are its primitives, its
+    mass the manifest's; the hammer is a 28 mm handle 260 mm long with a 110 x 26 x 30 mm head."""
+    import importlib.util
+
+    from normalgrasp.sim.scene import collision_parts, list_objects, load_object
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "make_unseen_objects.py"
+    spec = importlib.util.spec_from_file_location("make_unseen_objects", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    names = module.write(tmp_path)
+    assert [f.name for f in list_objects(tmp_path)] == sorted(names)
+    specs = module.objects()
+    for folder in list_objects(tmp_path):
+        obj = load_object(folder)
+        mass, parts = specs[obj.name]
+        assert obj.mass == pytest.approx(mass) and obj.mass_source == "MANIFEST mass_kg_approx"
+        assert len(collision_parts(obj)) == len(parts)
+    hammer = load_object(tmp_path / "hammer")
+    assert hammer.render.extents == pytest.approx([0.286, 0.11, 0.03], abs=1e-4)
+    handle, head = collision_parts(hammer)
+    assert handle.volume == pytest.approx(np.pi * 0.014 ** 2 * 0.26, rel=0.02)  # 24 sides: 1.1% short of the circle
+    assert head.volume == pytest.approx(0.026 * 0.11 * 0.03, rel=1e-6)

@@ -280,10 +280,12 @@ def centre_offset(guessed: np.ndarray, params: ContactParams, widths: np.ndarray
     if not params.guessed_room_first:
         return 0.5 * (need[:, 1] - need[:, 0])
     slack = openings - widths
-    right = np.maximum(need[:, 1], np.minimum(params.completed_clearance, slack - need[:, 0]))
+    spare = ROOM_ROUNDING  # the seen side keeps a hair more than its need: rooms() >= need after rounding
+    right = np.maximum(need[:, 1], np.minimum(params.completed_clearance, slack - need[:, 0] - spare))
     return np.where(guessed, right - 0.5 * slack, 0.0)
 
 
+ROOM_ROUNDING = 1e-9  # m
 UNKNOWN_SIMILARITY = 1.0 - np.exp(-1.0)  # mean of exp(-(1 + cos t)) over the half sphere facing the pad
 
 
