@@ -46,10 +46,10 @@ class ContactParams:
     whose far side may lie farther out than guessed. Each pad gets its own room and the rest of
     the opening is shared equally (:func:`centre_offset`), so the opening must exceed the
     contact width by ``min_room + min_room_guessed`` where the far contact is guessed.
-    guessed_room_first : where the hand's opening leaves less than both pads' clearances, give
-    the pad of a guessed far contact its ``completed_clearance`` first and the seen side what is
-    left, down to ``min_room`` (:func:`centre_offset`); False shares the slack beyond both
-    rooms equally (sessions 8-12).
+    guessed_room_first : where the hand's opening is short, the pad of a guessed far contact
+    takes up to ``completed_clearance`` from the seen side's share, leaving it down to
+    ``min_room``, for the candidates whose left pad closes on the sample's own surface
+    (:func:`centre_offset`); False shares the slack beyond both rooms equally (sessions 8-12).
     discount_guessed : weigh guessed contacts as surfaces of unknown normal in the score (see
     :func:`candidates_from_contacts`); False scores them as if seen (sessions 1-4)."""
 
@@ -250,7 +250,7 @@ def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v
     clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
     openings = np.minimum(widths + 2 * clearance, gripper.max_opening)
     return Candidates(widths, openings, scores, guessed, 0.5 * (lo + hi), i, j, k, np.zeros(len(flat)),
-                      centre_offset(guessed, params, widths, openings), frames=(samples_world, x, u, v, rotations))
+                      centre_offset(guessed, params), frames=(samples_world, x, u, v, rotations))
 
 
 def required_rooms(guessed: np.ndarray, params: ContactParams) -> np.ndarray:
@@ -261,28 +261,32 @@ def required_rooms(guessed: np.ndarray, params: ContactParams) -> np.ndarray:
                      np.where(guessed, params.min_room_guessed, params.min_room)], axis=1)
 
 
-def centre_offset(guessed: np.ndarray, params: ContactParams, widths: np.ndarray, openings: np.ndarray) -> np.ndarray:
+def centre_offset(guessed: np.ndarray, params: ContactParams, widths=None, openings=None, seen_left=None) -> np.ndarray:
     """``(n,)`` how far (m) the grasp centre lies beyond the contacts' midpoint towards the right pad.
 
-    Each pad first gets the room its contact needs (:func:`required_rooms`). With
-    ``guessed_room_first``, the pad of a guessed far contact then gets the rest of the slack
-    (``openings - widths``) up to ``completed_clearance``, and the seen side keeps what is left,
-    at least ``min_room``: where the hand's opening is short, the slack goes where the surface's
-    place is uncertain. Otherwise the rest is shared equally, and the centre moves by half the
-    difference of the two needs: 1 mm with the defaults where the right pad's contact is guessed.
-    0 where both were seen, either way. The seen
+    Each pad first gets the room its contact needs (:func:`required_rooms`) and the rest of the
+    opening (``openings - widths`` less both needs) is shared equally, so the centre moves by
+    half the difference of the two needs: 1 mm with the defaults where the right pad's contact is
+    guessed, 0 where both were seen. With ``guessed_room_first``, where ``seen_left`` (the left
+    pad closes on the sample's own, seen surface) and the far contact is guessed, the right pad
+    takes more, up to ``completed_clearance``, from the left pad's share, leaving it at least its
+    ``min_room``: where the hand's opening is short, the slack goes where the surface's place is
+    uncertain. The seen
     contact is where the camera put it; the guessed one may lie farther out (completion's far
     side lies inside the object by a median 4.6-8.8 mm, ``benchmarks/completion_error.py``), and
     a symmetric gripper closing from this centre pushes the object by half the difference of the
     two rooms at most before both pads touch.
     """
     need = required_rooms(guessed, params)
-    if not params.guessed_room_first:
-        return 0.5 * (need[:, 1] - need[:, 0])
+    equal = 0.5 * (need[:, 1] - need[:, 0])
+    if not params.guessed_room_first or widths is None:
+        return equal
     slack = openings - widths
+    shared = 0.5 * slack + equal  # the right pad's room when the rest is shared equally
     spare = ROOM_ROUNDING  # the seen side keeps a hair more than its need: rooms() >= need after rounding
-    right = np.maximum(need[:, 1], np.minimum(params.completed_clearance, slack - need[:, 0] - spare))
-    return np.where(guessed, right - 0.5 * slack, 0.0)
+    right = np.minimum(params.completed_clearance, slack - need[:, 0] - spare)
+    more = np.asarray(guessed, bool) & np.asarray(seen_left, bool) & (right > shared)
+    return np.where(more, right - 0.5 * slack, equal)
 
 
 ROOM_ROUNDING = 1e-9  # m
