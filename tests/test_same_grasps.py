@@ -1,6 +1,14 @@
 """Same grasps: the JSON of the tabletop demo, the real captures and two simulated views is
 byte-identical to files saved from main before a change (issue 16), apart from timing.
 
+Byte-identical holds on a machine like the one that wrote the files. Numba compiles the kernels
+for the host's CPU (its vector width and fused multiply-adds), so another CPU changes the last
+bits, and a candidate at a threshold can flip (the demo's contact count moved by 9 of 86,108
+between an AMD EPYC with AVX-512 and the machine before it). There the test asks for the same
+grasps, in the same order, every number within :data:`TOLERANCE` (holding, a share of densities
+that hold, within :data:`HOLDING_TOLERANCE`); the stage counts and the rejected list are not
+compared.
+
 The golden files in tests/artifacts/golden/ hold only the grasps output (no cloud). They are
 written by ``python tests/test_same_grasps.py`` from the code at hand, with the shared data
 beside the repository or named by ``NORMALGRASP_SHARED`` (conftest) for the real captures; write
@@ -33,6 +41,26 @@ REAL_CASES = {  # name -> (capture in ../shared/data/real, extra `normalgrasp de
     **{f"real_6dof_{n}": (f"6dof_graspnet/{n}.npy", []) for n in ("blue_mug", "cheezit", "mustard", "sugar")},
 }
 SIM_CASES = ("sim_box_partial", "sim_can_complete")
+TOLERANCE = 1e-4  # m, rad and score units: measured across two CPUs, at most 3.4e-5 (a rotation)
+HOLDING_TOLERANCE = 0.02  # measured 0.006 (blue mug, grasp 9)
+
+
+def same_grasps(got: list, want: list, where: str = "grasps") -> "str | None":
+    """None when ``got`` and ``want`` (grasps.json values) hold the same keys, lists, strings and
+    flags and numbers within the tolerances; else the first path that differs."""
+    if isinstance(want, dict):
+        if not isinstance(got, dict) or got.keys() != want.keys():
+            return where
+        return next((w for k in want if (w := same_grasps(got[k], want[k], f"{where}.{k}"))), None)
+    if isinstance(want, list):
+        if not isinstance(got, list) or len(got) != len(want):
+            return where
+        return next((w for i, (a, b) in enumerate(zip(got, want)) if (w := same_grasps(a, b, f"{where}[{i}]"))), None)
+    if isinstance(want, float) or isinstance(got, float):
+        tolerance = HOLDING_TOLERANCE if where.endswith(".holding") else TOLERANCE
+        ok = isinstance(got, (int, float)) and not isinstance(got, bool) and abs(got - want) <= tolerance
+        return None if ok else where
+    return None if got == want else where
 
 
 def normalised(text: str, source: str) -> str:
@@ -107,14 +135,27 @@ def case_json(name: str, tmp_path: Path) -> str:
 
 
 @pytest.mark.parametrize("name", [*DEMO_CASES, *REAL_CASES, *SIM_CASES])
-def test_grasps_json_is_byte_identical_to_the_saved_one(name, tmp_path):
+def test_grasps_json_is_the_saved_one(name, tmp_path):
     golden = GOLDEN / f"{name}.json"
     assert golden.is_file(), f"{golden} is missing: write it from main with python tests/test_same_grasps.py"
     text = case_json(name, tmp_path)
     if text != golden.read_text():
         got, want = json.loads(text), json.loads(golden.read_text())
-        first = next((k for k in want if got.get(k) != want[k]), None)
-        pytest.fail(f"{name}: the JSON differs from {golden.name}, first in '{first}'")
+        if got["meta"]["config"] != want["meta"]["config"]:
+            pytest.fail(f"{name}: the resolved configuration differs from {golden.name}'s")
+        where = same_grasps(got["grasps"], want["grasps"])
+        if where is not None:
+            pytest.fail(f"{name}: the grasps differ from {golden.name}'s beyond another CPU's rounding, first at {where}")
+
+
+def test_same_grasps_tolerates_rounding_and_nothing_more():
+    want = [{"score": 0.8, "holding": 0.5, "pose": [[1.0, 0.0], [0.0, 1.0]], "guessed_contacts": True}]
+    rounded = [{"score": 0.80003, "holding": 0.51, "pose": [[1.0, 3e-5], [0.0, 1.0]], "guessed_contacts": True}]
+    assert same_grasps(rounded, want) is None
+    assert same_grasps([{**rounded[0], "score": 0.8002}], want) == "grasps[0].score"
+    assert same_grasps([{**rounded[0], "holding": 0.53}], want) == "grasps[0].holding"
+    assert same_grasps([{**rounded[0], "guessed_contacts": False}], want) == "grasps[0].guessed_contacts"
+    assert same_grasps(rounded + rounded, want) == "grasps"
 
 
 def test_normalised_json_drops_only_timing_and_the_input_path():

@@ -46,10 +46,6 @@ class ContactParams:
     whose far side may lie farther out than guessed. Each pad gets its own room and the rest of
     the opening is shared equally (:func:`centre_offset`), so the opening must exceed the
     contact width by ``min_room + min_room_guessed`` where the far contact is guessed.
-    guessed_room_first : where the hand's opening is short, the pad of a guessed far contact
-    takes up to ``completed_clearance`` from the seen side's share, leaving it down to
-    ``min_room``, for the candidates whose left pad closes on the sample's own surface
-    (:func:`centre_offset`); False shares the slack beyond both rooms equally (sessions 8-12).
     discount_guessed : weigh guessed contacts as surfaces of unknown normal in the score (see
     :func:`candidates_from_contacts`); False scores them as if seen (sessions 1-4)."""
 
@@ -60,7 +56,6 @@ class ContactParams:
     completed_clearance: float = 0.025
     min_room: float = 0.003
     min_room_guessed: float = 0.005
-    guessed_room_first: bool = False
     discount_guessed: bool = True
 
     def __post_init__(self):
@@ -261,35 +256,21 @@ def required_rooms(guessed: np.ndarray, params: ContactParams) -> np.ndarray:
                      np.where(guessed, params.min_room_guessed, params.min_room)], axis=1)
 
 
-def centre_offset(guessed: np.ndarray, params: ContactParams, widths=None, openings=None, seen_left=None) -> np.ndarray:
+def centre_offset(guessed: np.ndarray, params: ContactParams) -> np.ndarray:
     """``(n,)`` how far (m) the grasp centre lies beyond the contacts' midpoint towards the right pad.
 
     Each pad first gets the room its contact needs (:func:`required_rooms`) and the rest of the
-    opening (``openings - widths`` less both needs) is shared equally, so the centre moves by
-    half the difference of the two needs: 1 mm with the defaults where the right pad's contact is
-    guessed, 0 where both were seen. With ``guessed_room_first``, where ``seen_left`` (the left
-    pad closes on the sample's own, seen surface) and the far contact is guessed, the right pad
-    takes more, up to ``completed_clearance``, from the left pad's share, leaving it at least its
-    ``min_room``: where the hand's opening is short, the slack goes where the surface's place is
-    uncertain. The seen
+    opening is shared equally, so the centre moves by half the difference of the two needs: 1 mm
+    with the defaults where the right pad's contact is guessed, 0 where both were seen. The seen
     contact is where the camera put it; the guessed one may lie farther out (completion's far
     side lies inside the object by a median 4.6-8.8 mm, ``benchmarks/completion_error.py``), and
     a symmetric gripper closing from this centre pushes the object by half the difference of the
     two rooms at most before both pads touch.
     """
     need = required_rooms(guessed, params)
-    equal = 0.5 * (need[:, 1] - need[:, 0])
-    if not params.guessed_room_first or widths is None:
-        return equal
-    slack = openings - widths
-    shared = 0.5 * slack + equal  # the right pad's room when the rest is shared equally
-    spare = ROOM_ROUNDING  # the seen side keeps a hair more than its need: rooms() >= need after rounding
-    right = np.minimum(params.completed_clearance, slack - need[:, 0] - spare)
-    more = np.asarray(guessed, bool) & np.asarray(seen_left, bool) & (right > shared)
-    return np.where(more, right - 0.5 * slack, equal)
+    return 0.5 * (need[:, 1] - need[:, 0])
 
 
-ROOM_ROUNDING = 1e-9  # m
 UNKNOWN_SIMILARITY = 1.0 - np.exp(-1.0)  # mean of exp(-(1 + cos t)) over the half sphere facing the pad
 
 

@@ -28,7 +28,7 @@ from .collision import HandCheck, Verdict
 from .completion import FreeSpace, angular_pitch, complete
 from .config import DetectorConfig
 from .contacts import (STATUS, Candidates, candidates_from_contacts, close_at_depths, close_fingers, close_one,
-                       centre_offset, required_rooms)
+                       required_rooms)
 from .errors import InputError
 from .holding import contact_area, gravity_lever, holding, hull_volume
 from .io import Cloud, load_cloud, make_cloud
@@ -79,8 +79,6 @@ class Samples:
     widths : (w,) nominal openings, m; rotations : steps about the closing axis
     up_world : (3,) the vertical (the table normal, else towards the camera)
     grid : the :class:`~normalgrasp.spatial.Grid` of the surface points; points_in_cells : those points in its cell order
-    outline_axes : how many of the last ``level_axes`` samples close along a side guessed under a
-        seen outline (:func:`~normalgrasp.sampling.outline_duplicates`): the very last ones
     """
 
     chosen: np.ndarray
@@ -94,7 +92,6 @@ class Samples:
     level_axes: int
     grid: Grid
     points_in_cells: np.ndarray
-    outline_axes: int = 0
 
     @property
     def count(self) -> int:
@@ -340,7 +337,6 @@ def _sampling(cloud: Cloud, scene: Scene, surface: Surface, config: DetectorConf
     up = scene.plane.normal if scene.plane is not None else _unit(cloud.camera_position_world - samples_world.mean(axis=0))
     again = level_duplicates(samples_world, mean_normals, scene.plane, params.level_below)
     levelled = level(mean_normals[again], up)
-    outline = ()
     if params.outline_axes and scene.plane is not None and surface.guessed.any():
         outline, sides = outline_duplicates(samples_world, mean_normals, points_world, surface.normals_world,
                                             surface.guessed, up, 0.5 * g.pad_width, exclude=again)
@@ -351,7 +347,7 @@ def _sampling(cloud: Cloud, scene: Scene, surface: Surface, config: DetectorConf
         mean_normals = np.concatenate([mean_normals, levelled])
     x, u, v = candidate_frames(mean_normals, up, params.rotations, rng)
     samples = Samples(chosen, samples_world, x, u, v, params.resolved_widths(g.max_opening), params.rotations, up,
-                      len(again), grid, grid.in_cell_order(points_world)[0], len(outline))
+                      len(again), grid, grid.in_cell_order(points_world)[0])
     report.stage("sampling", len(region), samples.count, samples=len(chosen) - samples.level_axes,
                  level_axes=samples.level_axes, rotations=params.rotations, widths=[float(w) for w in samples.widths])
     return samples
@@ -370,10 +366,6 @@ def _contacts(scene: Scene, surface: Surface, samples: Samples, config: Detector
     if len(deeper[0]):
         cands = cands.concat(close_at_depths(points_world, normals_world, s.grid, s.samples_world, s.x, s.u, s.v,
                                              s.widths, g, params, s.rotations, *deeper, guessed))
-    if params.guessed_room_first:  # an outline duplicate's left pad closes on a guessed side, not on its seen sample
-        own = np.arange(len(s.samples_world)) < len(s.samples_world) - s.outline_axes
-        cands = dataclasses.replace(cands, offset=centre_offset(cands.guessed, params, cands.widths, cands.openings,
-                                                                own[cands.sample]))
     numbers = np.bincount(status.ravel(), minlength=len(STATUS))
     rejected_by = {STATUS[c]: int(n) for c, n in enumerate(numbers) if c != 0 and n}
     roomy = np.all(cands.rooms() >= required_rooms(cands.guessed, params), axis=1)
