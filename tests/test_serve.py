@@ -222,7 +222,10 @@ def exchange(port, head: bytes, chunks) -> tuple:
             pass
         sender.join()
     head, _, body = data.partition(b"\r\n\r\n")
-    return int(head.split()[1]), json.loads(body)
+    assert head.startswith(b"HTTP/1.1 "), f"no status line: {data[:200]!r}"
+    # the server closes with the client's body unread, so the kernel resets the connection, and a
+    # reset drops what the client had not read yet: the status line may come without its body
+    return int(head.split()[1]), json.loads(body) if body else None
 
 
 def test_50_mb_of_garbage_gets_413_before_it_is_read(server):
@@ -230,7 +233,8 @@ def test_50_mb_of_garbage_gets_413_before_it_is_read(server):
     head = (b"POST /v1/detect HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
             b"Content-Length: %d\r\n\r\n" % len(garbage))
     status, reply = exchange(server.port, head, [garbage])
-    assert status == 413 and reply["error"] == "request body of 52428800 bytes is over the limit of 8388608 bytes"
+    assert status == 413
+    assert reply is None or reply["error"] == "request body of 52428800 bytes is over the limit of 8388608 bytes"
     assert server.healthy()
 
 
@@ -238,7 +242,8 @@ def test_an_oversized_chunked_body_gets_413(server):
     head = b"POST /v1/detect HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n"
     chunk = b"100000\r\n" + b"0" * 2**20 + b"\r\n"  # 1 MiB chunks, no Content-Length
     status, reply = exchange(server.port, head, [chunk] * 20 + [b"0\r\n\r\n"])
-    assert status == 413 and reply["error"] == "request body is over the limit of 8388608 bytes", reply
+    assert status == 413
+    assert reply is None or reply["error"] == "request body is over the limit of 8388608 bytes", reply
     assert server.healthy()
 
 
