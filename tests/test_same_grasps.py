@@ -1,13 +1,13 @@
 """Same grasps: the JSON of the tabletop demo, the real captures and two simulated views is
 byte-identical to files saved from main before a change (issue 16), apart from timing.
 
-Byte-identical holds on a machine like the one that wrote the files. Numba compiles the kernels
-for the host's CPU (its vector width and fused multiply-adds), so another CPU changes the last
-bits, and a candidate at a threshold can flip (the demo's contact count moved by 9 of 86,108
-between an AMD EPYC with AVX-512 and the machine before it). There the test asks for the same
-grasps, in the same order, every number within :data:`TOLERANCE` (holding, a share of densities
-that hold, within :data:`HOLDING_TOLERANCE`); the stage counts and the rejected list are not
-compared.
+Byte-identical holds on the CPU that wrote the files (``cpu.txt`` beside them: LLVM's name for
+it and a hash of its features, what numba compiles the kernels for). Another CPU's vector width
+and fused multiply-adds change the last bits, and a candidate at a threshold can flip (the demo's
+contact count moved by 9 of 86,108 between an AMD EPYC with AVX-512 and the machine before it).
+There the test asks for the same configuration and the same grasps, in the same order, every
+number within :data:`TOLERANCE` (holding, a share of densities that hold, within
+:data:`HOLDING_TOLERANCE`); the stage counts and the rejected list are not compared.
 
 The golden files in tests/artifacts/golden/ hold only the grasps output (no cloud). They are
 written by ``python tests/test_same_grasps.py`` from the code at hand, with the shared data
@@ -43,6 +43,16 @@ REAL_CASES = {  # name -> (capture in ../shared/data/real, extra `normalgrasp de
 SIM_CASES = ("sim_box_partial", "sim_can_complete")
 TOLERANCE = 1e-4  # m, rad and score units: measured across two CPUs, at most 3.4e-5 (a rotation)
 HOLDING_TOLERANCE = 0.02  # measured 0.006 (blue mug, grasp 9)
+
+
+def host_cpu() -> str:
+    """The CPU numba compiles for: LLVM's name for it and a hash of its feature flags."""
+    import hashlib
+
+    import llvmlite.binding as llvm
+
+    features = llvm.get_host_cpu_features().flatten()
+    return f"{llvm.get_host_cpu_name()} {hashlib.sha1(features.encode()).hexdigest()[:12]}"
 
 
 def same_grasps(got: list, want: list, where: str = "grasps") -> "str | None":
@@ -140,6 +150,9 @@ def test_grasps_json_is_the_saved_one(name, tmp_path):
     assert golden.is_file(), f"{golden} is missing: write it from main with python tests/test_same_grasps.py"
     text = case_json(name, tmp_path)
     if text != golden.read_text():
+        cpu = GOLDEN / "cpu.txt"
+        if cpu.is_file() and cpu.read_text().strip() == host_cpu():
+            pytest.fail(f"{name}: the JSON differs from {golden.name}, written on this CPU ({host_cpu()})")
         got, want = json.loads(text), json.loads(golden.read_text())
         if got["meta"]["config"] != want["meta"]["config"]:
             pytest.fail(f"{name}: the resolved configuration differs from {golden.name}'s")
@@ -179,6 +192,7 @@ def write_golden() -> None:
                 continue
         (GOLDEN / f"{name}.json").write_text(text)
         print(f"{name}: {len(json.loads(text)['grasps'])} grasps -> {GOLDEN / name}.json")
+    (GOLDEN / "cpu.txt").write_text(host_cpu() + "\n")
 
 
 if __name__ == "__main__":
