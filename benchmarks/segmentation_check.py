@@ -4,9 +4,12 @@
 
 For each of the shared YCB objects, ``--trials`` random placements are sensed as in the
 benchmark's partial mode and detected with the default configuration; prints the DBSCAN
-clusters and the objects after segmentation per view, and how many views were split; then the
-same for the real captures in ``../shared/data/real``. Needs the ``sim`` extra and
-``../shared/data``.
+clusters and the objects after segmentation per view, with the points above the table that no
+object kept (``+N``: background, e.g. a part whose seen points do not reach within
+``preprocess.max_base_height`` of the table and touch no object), and how many views were
+split, by DBSCAN or by segmentation; then the same for the real captures in
+``../shared/data/real``. ``--objects DIR`` takes another folder of objects
+(``benchmarks/make_unseen_objects.py``). Needs the ``sim`` extra and ``../shared/data``.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     config = DetectorConfig()
     masses = read_masses(args.objects)
-    views = split = 0
+    views = split = apart = 0
     for index, folder in enumerate(list_objects(args.objects)):
         obj = load_object(folder, SimParams(), masses)
         row = []
@@ -46,11 +49,14 @@ def main(argv=None) -> int:
             _, _, camera2world, cloud, _ = place_and_sense(obj, seed, "partial", config, SimParams(), SensorParams())
             result = detect(make_cloud(cloud.points_camera, camera2world=camera2world), config=config)
             seg = next(s for s in result.report if s["stage"] == "segmentation")
-            row.append(f"{seg['clusters']}->{seg['objects']}")
+            pre = next(s for s in result.report if s["stage"] == "preprocess")
+            background = pre["above_table"] - pre["outliers"] - pre["object_points"]
+            row.append(f"{seg['clusters']}->{seg['objects']}" + (f"+{background}" if background else ""))
             views += 1
             split += seg["objects"] > seg["clusters"]
+            apart += seg["clusters"] > 1
         print(f"{obj.name:<22} clusters->objects: {' '.join(row)}", flush=True)
-    print(f"{split} of {views} single-object views split")
+    print(f"{split} of {views} single-object views split by segmentation, {apart} into several DBSCAN clusters")
     for path in sorted(p for p in REAL.rglob("*") if p.suffix in (".pcd", ".npy")):
         try:
             result = detect(load_cloud(path), config=config)
