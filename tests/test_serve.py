@@ -223,18 +223,26 @@ def exchange(port, head: bytes, chunks) -> tuple:
         sender.join()
     head, _, body = data.partition(b"\r\n\r\n")
     assert head.startswith(b"HTTP/1.1 "), f"no status line: {data[:200]!r}"
-    # the server closes with the client's body unread, so the kernel resets the connection, and a
-    # reset drops what the client had not read yet: the status line may come without its body
+    # a server that closes with the client's body unread makes the kernel reset the connection, and
+    # a reset drops what the client had not read: past the server's drain budget the status line
+    # may come without its body
     return int(head.split()[1]), json.loads(body) if body else None
 
 
-def test_50_mb_of_garbage_gets_413_before_it_is_read(server):
+def test_50_mb_of_garbage_gets_413_and_is_never_parsed(server):
     garbage = np.random.default_rng(0).integers(0, 256, 50 * 2**20, dtype=np.uint8).tobytes()
     head = (b"POST /v1/detect HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
             b"Content-Length: %d\r\n\r\n" % len(garbage))
     status, reply = exchange(server.port, head, [garbage])
+    assert status == 413 and reply["error"] == "request body of 52428800 bytes is over the limit of 8388608 bytes"
+    assert server.healthy()
+
+
+def test_a_body_declared_beyond_the_drain_budget_gets_413(server):
+    head = (b"POST /v1/detect HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+            b"Content-Length: %d\r\n\r\n" % 2**30)  # 1 GiB declared, past 8 x 8 MiB: answered unread
+    status, _ = exchange(server.port, head, [b"0" * 2**20])  # the message may be lost to the reset
     assert status == 413
-    assert reply is None or reply["error"] == "request body of 52428800 bytes is over the limit of 8388608 bytes"
     assert server.healthy()
 
 
@@ -242,8 +250,7 @@ def test_an_oversized_chunked_body_gets_413(server):
     head = b"POST /v1/detect HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n"
     chunk = b"100000\r\n" + b"0" * 2**20 + b"\r\n"  # 1 MiB chunks, no Content-Length
     status, reply = exchange(server.port, head, [chunk] * 20 + [b"0\r\n\r\n"])
-    assert status == 413
-    assert reply is None or reply["error"] == "request body is over the limit of 8388608 bytes", reply
+    assert status == 413 and reply["error"] == "request body is over the limit of 8388608 bytes", reply
     assert server.healthy()
 
 

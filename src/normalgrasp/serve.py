@@ -19,7 +19,8 @@ the workers wait in a queue of ``--queue``; one more gets 503 at once.
 
 Limits (the service does not trust its input): at most workers + queue + 32 connections
 (uvicorn answers 503 past them), a request body of at most ``--max-bytes``
-(413), received within ``--read-timeout`` s (408) after headers received within
+(413; a larger body up to 8 times that is read and dropped first, so that the client reads the
+answer instead of a reset connection), received within ``--read-timeout`` s (408) after headers received within
 ``--header-timeout`` s (the connection is closed: slow-loris clients), a content type of
 ``application/json`` (415), at most ``--max-points`` points in the cloud (422, as every other
 bad input, with the CLI's one-line message). Every error body is ``{"error": "<one line>"}``.
@@ -337,12 +338,16 @@ class Guard:
             return await _respond(send, 415, f"content type must be application/json, got '{kind or 'none'}'")
         declared = headers.get("content-length")
         if declared is not None and (not declared.isdigit() or int(declared) > s.max_bytes):
+            if declared.isdigit() and int(declared) <= DRAIN_FACTOR * s.max_bytes:
+                await _drain(receive, int(declared), s.read_timeout)
             return await _respond(send, 413, f"request body of {declared} bytes is over the limit of {s.max_bytes} bytes")
         try:
             body = await asyncio.wait_for(_read_body(receive, s.max_bytes), s.read_timeout)
         except asyncio.TimeoutError:
             return await _respond(send, 408, f"request body not received within {s.read_timeout:g} s")
         except ServiceError as exc:
+            if exc.status == 413:
+                await _drain(receive, (DRAIN_FACTOR - 1) * s.max_bytes, s.read_timeout)
             return await _respond(send, exc.status, str(exc))
         if body is None:  # the client went away
             return
@@ -356,6 +361,29 @@ class Guard:
             return {"type": "http.request", "body": body, "more_body": False}
 
         await self.app(scope, replay, send)
+
+
+DRAIN_FACTOR = 8  # a refused body up to this many times --max-bytes is read and dropped before the 413
+
+
+async def _drain(receive, budget: int, timeout: float) -> None:
+    """Read and drop up to ``budget`` more bytes of a refused body, for at most ``timeout`` s. A
+    server that closes with the client's bytes unread makes the kernel reset the connection, and
+    the reset drops the answer before the client reads it; past the budget or the time, it is
+    answered anyway."""
+    import asyncio
+
+    async def drop(left: int) -> None:
+        while left > 0:
+            message = await receive()
+            if message["type"] == "http.disconnect" or not message.get("more_body", False):
+                return
+            left -= len(message.get("body", b""))
+
+    try:
+        await asyncio.wait_for(drop(budget), timeout)
+    except asyncio.TimeoutError:
+        pass
 
 
 async def _read_body(receive, limit: int):
