@@ -9,6 +9,18 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("NORMALGRASP_SHARED") or ROOT.parent / "shared")
 REAL = SHARED / "data" / "real"
 
+def load_script(name: str):
+    """The benchmark script ``benchmarks/<name>.py`` as a module (registered as ``name``)."""
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 needs_shared = pytest.mark.skipif(not REAL.is_dir(), reason="../shared/data/real is absent (real captures are not shipped)")
 
 

@@ -2,21 +2,14 @@
 mistakes argparse reports (one line, the configuration code, not its usage block and exit 2)
 and the output checks added with the table."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "bad_inputs.py"
+from conftest import load_script
 
 
 @pytest.fixture(scope="module")
 def bad_inputs():
-    spec = importlib.util.spec_from_file_location("bad_inputs", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bad_inputs"] = module
-    spec.loader.exec_module(module)
+    module = load_script("bad_inputs")
     module.BOX = module.box_cloud()
     return module
 

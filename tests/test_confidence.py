@@ -1,17 +1,15 @@
 """Calibrated confidence: known-answer fits, monotonicity, the model file, reliability bins."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from conftest import load_script
 from normalgrasp import confidence
 from normalgrasp.errors import ConfigError, InputError
 
-ROOT = Path(__file__).resolve().parents[1]
 TRUE_COEFFICIENTS = np.array([3.0, 2.0, -1.0, 1.5])  # score, robustness, guessed_contacts, width_margin
 TRUE_INTERCEPT = -2.5
 
@@ -138,9 +136,7 @@ def test_report_has_a_calibration_section_only_with_confidences():
 
 def test_fit_script_writes_a_model_and_evaluates_it(tmp_path, capsys):
     pytest.importorskip("matplotlib")
-    spec = importlib.util.spec_from_file_location("fit_confidence", ROOT / "benchmarks" / "fit_confidence.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = load_script("fit_confidence")
     rng = np.random.default_rng(5)
     X, y = synthetic(rng, 400)
     attempts = [{"score": s, "robustness": r, "guessed_contacts": bool(g), "width": 0.1 * (1 - m), "opening": 0.1,

@@ -9,7 +9,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco", reason="the sim extra (mujoco) is not installed")
 trimesh = pytest.importorskip("trimesh", reason="the sim extra (trimesh) is not installed")
 
-from conftest import SHARED  # noqa: E402
+from conftest import SHARED, load_script  # noqa: E402
 
 from normalgrasp.errors import ConfigError, InputError  # noqa: E402
 from normalgrasp.frames import grasps2world_from_axes  # noqa: E402
@@ -353,14 +353,9 @@ def test_a_grasp_with_little_room_fails_under_execution_error_and_holds_without(
 def test_the_unseen_objects_load_as_their_primitives_with_their_masses(tmp_path):
     """benchmarks/make_unseen_objects.py: each object's collision parts are its primitives, its
     mass the manifest's; the hammer is a 28 mm handle 260 mm long with a 110 x 26 x 30 mm head."""
-    import importlib.util
-
     from normalgrasp.sim.scene import collision_parts, list_objects, load_object
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "make_unseen_objects.py"
-    spec = importlib.util.spec_from_file_location("make_unseen_objects", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("make_unseen_objects")
     names = module.write(tmp_path)
     assert [f.name for f in list_objects(tmp_path)] == sorted(names)
     specs = module.objects()
