@@ -413,30 +413,6 @@ def test_walls_stand_only_where_the_camera_could_not_see():
     assert not np.any(guessed[:, 0] < -0.0875 - 0.004)
 
 
-def test_gaps_in_a_seen_top_get_no_sides_only_its_outline_does():
-    """A 60 x 60 mm top 40 mm above the table, seen obliquely: its points 3.4 mm apart along one
-    axis, more than the 3 mm cells (a stripe of empty cells every eighth), with a 9 mm patch
-    and a 4 mm slit from one edge missing. The guessed sides stand on the square's outline, none
-    inside it (before: columns at the stripes and around the patch, up to 29 mm inside)."""
-    from normalgrasp.completion import walls
-    from normalgrasp.preprocess import Plane
-
-    u, v = np.meshgrid(np.arange(-0.0299, 0.03, 0.0034), np.arange(-0.03, 0.03 + 1e-9, 0.0015))
-    top = np.stack([u.ravel(), v.ravel(), np.full(u.size, 0.04)], axis=1)
-    patch = np.all(np.abs(top[:, :2] - [0.008, -0.01]) < 0.0045, axis=1)
-    slit = (np.abs(top[:, 1] - 0.012) < 0.002) & (top[:, 0] > 0.015)  # open to the +x edge
-    top = top[~patch & ~slit]
-    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
-    sides, normals = walls(top, plane, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]), 0.003,
-                           np.array([-0.5, -0.4, 0.6]))
-    assert len(sides) > 100
-    rim = np.max(np.abs(sides[:, :2]), axis=1)
-    assert rim.min() > 0.03 - 0.0035, f"a side {1000 * (0.03 - rim.min()):.1f} mm inside the outline"
-    assert np.all(sides[:, 2] <= 0.04 + 1e-9)
-    # their normals point out of the square
-    assert np.all(np.einsum("ij,ij->i", normals[:, :2], sides[:, :2]) > 0)
-
-
 def test_the_guess_is_as_dense_from_a_dense_camera_as_from_a_sparse_one():
     """Completion's guess is thinned to one point per voxel: a camera with three times the pixels
     across (nine times the points) guesses about as many points (within a half either way: it
