@@ -165,15 +165,13 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     The object's points (seen and guessed) are binned on the table in cells of ``cell`` m along
     the horizontal axes ``e1``, ``e2`` from ``origin_world`` (the camera: moving the scene moves
     the cells with it); a cell is the object's where a point stands more than a
-    cell above the table, or where such cells enclose it. At every edge of the footprint (a cell
-    of the object beside one that is not), a column of points is guessed from a cell above the table up to the cell's highest point,
+    cell above the table. At every edge of the footprint (a cell of the object beside one that is
+    not), a column of points is guessed from a cell above the table up to the cell's highest point,
     at the outermost point of the cell on that side, every ``cell`` m. Its normal is horizontal,
     away from the footprint's neighbouring empty cells. What stands on a table rests on it: a
     seen top hides the sides beneath it when the camera looks along them (a box's long sides seen
     end-on), and a pad placed there meets them.
     """
-    from scipy.ndimage import binary_closing, binary_fill_holes
-
     up = plane.normal
     heights = plane.height(points_world)
     standing = heights > cell
@@ -188,17 +186,13 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     flat = ij[:, 0] * dims[1] + ij[:, 1]
     top = np.full(dims[0] * dims[1], -np.inf)
     np.maximum.at(top, flat, h)
-    # a gap enclosed by the footprint is a sampling gap or a shadow in the seen top (a surface seen
-    # obliquely returns fewer points than there are cells), not its outline: no sides stand inside
-    # it (a ring's inner side is left to what was seen and to the turned copy)
     occupied = np.isfinite(top).reshape(dims)
-    inside = binary_fill_holes(binary_closing(occupied, np.ones((3, 3)))) | occupied
     cells = np.argwhere(occupied)
     out_p, out_n = [], []
     order = np.argsort(flat, kind="stable")
     sorted_flat = flat[order]
     steps = [(1, 0), (-1, 0), (0, 1), (0, -1)]
-    sides = [cells[~inside[cells[:, 0] + di, cells[:, 1] + dj]] for di, dj in steps]
+    sides = [cells[~occupied[cells[:, 0] + di, cells[:, 1] + dj]] for di, dj in steps]
     outline = Outline(np.unique(np.concatenate(sides), axis=0))
     for (di, dj), edge in zip(steps, sides):
         if not len(edge):
