@@ -543,3 +543,60 @@ def test_a_single_view_of_a_box_without_a_table_is_refused_naming_no_table():
         detect(points, camera2world=camera2world)  # its largest face was taken for the table, the others behind it
     result = detect(points, camera2world=camera2world, config=DetectorConfig().replace(preprocess={"table": False}))
     assert result.report[1]["objects"] == 1  # with --no-table: the box, whole
+
+
+def _mushroom_view(elevation_deg: float, bar: bool = True, plate: float = 0.10):
+    """A 60 x 60 x 40 mm block on the table, a 20 x 20 mm bar from its top up to 140 mm and a
+    ``plate`` wide, 10 mm plate on the bar (a dumbbell standing on a plate, a lamp), seen from
+    ``elevation_deg`` above the table: the plate hides the bar's upper part, so the plate's
+    points are a cluster of their own whose lowest point is 140 mm up."""
+    import open3d as o3d
+
+    parts = [scenes.box_mesh((0.06, 0.06, 0.04)), scenes.box_mesh((plate, plate, 0.01), centre=(0, 0, 0.14))]
+    if bar:
+        parts.append(scenes.box_mesh((0.02, 0.02, 0.10), centre=(0, 0, 0.04)))
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    e = np.radians(elevation_deg)
+    camera2world = scenes.look_at([-0.8 * np.cos(e), 0.0, 0.8 * np.sin(e)], [0.02, 0.01, 0.03])
+    return scenes.render_depth(parts + [table], camera2world, noise_at_1m=0.001, rng=0), camera2world
+
+
+def _object_points(result) -> int:
+    return next(s for s in result.report if s["stage"] == "preprocess")["object_points"]
+
+
+@pytest.mark.parametrize("elevation", [35.0, 50.0])
+def test_a_part_held_through_hidden_space_joins_the_object_that_holds_it(elevation):
+    points, camera2world = _mushroom_view(elevation)
+    world = points @ camera2world[:3, :3].T + camera2world[:3, 3]
+    on_plate = int((world[:, 2] > 0.139).sum())
+    result = detect(points, camera2world=camera2world)
+    thesis = detect(points, camera2world=camera2world, config=DetectorConfig().replace(preprocess={"join_hidden": False}))
+    report = next(s for s in result.report if s["stage"] == "preprocess")
+    assert report["objects"] == 1 and report["joined_through_hidden_space"] == 1
+    # the plate's points are the object's now (before: background, an obstacle only)
+    assert _object_points(result) - _object_points(thesis) > 0.9 * on_plate
+    assert _object_points(thesis) < 0.5 * _object_points(result)
+
+
+def test_a_part_over_seen_empty_space_or_beside_a_hidden_drop_stays_background():
+    # the plate alone over the block: the camera sees between them, nothing holds it there
+    points, camera2world = _mushroom_view(35.0, bar=False)
+    result = detect(points, camera2world=camera2world)
+    assert "joined_through_hidden_space" not in result.report[1]
+    assert _object_points(result) == _object_points(
+        detect(points, camera2world=camera2world, config=DetectorConfig().replace(preprocess={"join_hidden": False})))
+    # a box behind a taller one, its lower part hidden: it may stand on the table out of sight,
+    # and a path to the front box through their hidden gap does not make them one object
+    import open3d as o3d
+
+    front, behind = scenes.box_mesh((0.10, 0.10, 0.15)), scenes.box_mesh((0.04, 0.04, 0.17), centre=(0.10, 0.0, 0.0))
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    for elevation in (30.0, 40.0, 50.0):
+        e = np.radians(elevation)
+        camera2world = scenes.look_at([-0.8 * np.cos(e), 0.0, 0.8 * np.sin(e)], [0.02, 0.01, 0.07])
+        points = scenes.render_depth([front, behind, table], camera2world, noise_at_1m=0.001, rng=0)
+        result = detect(points, camera2world=camera2world)
+        assert "joined_through_hidden_space" not in result.report[1], elevation
+        centres = result.grasps2world[:, :3, 3]
+        assert np.all(centres[:, 0] < 0.06), elevation  # every grasp on the front box

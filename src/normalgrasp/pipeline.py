@@ -264,8 +264,11 @@ def _load(points, normals, units, camera2world, viewpoint_world, config: Detecto
 
 
 def _preprocess(cloud: Cloud, config: DetectorConfig, report: _Report) -> Scene:
-    scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess, config.seed)
-    if config.normals.orientation == "camera":  # a single view's normals face its viewpoint: it must have seen the cloud
+    single_view = config.normals.orientation == "camera"
+    view = (lambda up_world: FreeSpace(cloud.camera_position_world, cloud.points_world, config.completion, up_world)) \
+        if single_view else None
+    scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess, config.seed, view)
+    if single_view:  # a single view's normals face its viewpoint: it must have seen the cloud
         check_viewpoint(np.concatenate([scene.points_world, scene.table_points_world]), cloud.camera_position_world,
                         scene.plane, scene.table_points_world)
     report.stage("preprocess", len(cloud), int(scene.object_mask.sum()), **scene.counts)

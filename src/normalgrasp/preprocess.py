@@ -44,6 +44,9 @@ class PreprocessParams:
     max_base_height : an object's lowest point must be at most this high above the table.
     max_object_size : clusters wider than this are background, not objects.
     roi_margin : margin added around the objects' bounding box to form R_m.
+    join_hidden : for a single view, a cluster whose lowest point is higher than
+    ``max_base_height`` joins the object it meets through space the camera did not see (see
+    :func:`join_hidden`); False leaves it background, as the thesis's region of interest does.
     """
 
     roi_min: "tuple | None" = None
@@ -60,6 +63,7 @@ class PreprocessParams:
     max_base_height: float = 0.04
     max_object_size: float = 0.5
     roi_margin: float = 0.01
+    join_hidden: bool = True
 
     def __post_init__(self):
         for name in ("plane_distance", "cluster_distance", "max_base_height", "max_object_size"):
@@ -130,8 +134,13 @@ class Scene:
     neighbour_distances: "np.ndarray | None" = None
 
 
-def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, params: PreprocessParams, seed: int = 0) -> Scene:
+def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, params: PreprocessParams, seed: int = 0,
+               view=None) -> Scene:
     """Crop, find the table, remove outliers and find the objects of ``points_world (n, 3)``.
+
+    view : for a single view, ``view(up_world)`` gives what the camera saw (a
+    :class:`~normalgrasp.completion.FreeSpace`, its bins laid out about the table's vertical), for
+    ``params.join_hidden``; None for a cloud that is not one view.
 
     Raises InputError when there is no plane (with ``table=True``). A scene with a plane and no
     object is returned with an empty ``object_mask``; the pipeline reports it as "no grasp".
@@ -186,7 +195,11 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         index, points = index[keep], points[keep]
         neighbours, neighbour_distances = _among(keep, neighbours[keep], neighbour_distances[keep])
 
-    object_ids = _objects(points, plane, table_points, params)
+    object_ids, floating = _objects(points, plane, table_points, params)
+    if floating and params.join_hidden and view is not None:
+        joined = join_hidden(points, object_ids, floating, plane, view(plane.normal))
+        if joined:
+            counts["joined_through_hidden_space"] = joined
     object_mask = object_ids >= 0
     if plane is not None:
         _refuse_objects_beyond(beyond, int(object_mask.sum()), plane, table_points, camera_position_world, params)
@@ -258,7 +271,7 @@ def _refuse_objects_beyond(beyond: np.ndarray, n_objects: int, plane: "Plane", t
     beyond = beyond[np.all((uv >= lo) & (uv <= hi), axis=1)]  # only these can be objects on the far side
     if len(beyond) < max(params.cluster_min_points, n_objects):
         return
-    ids = _objects(beyond, Plane(-plane.normal, -plane.offset), table_points, params)
+    ids, _ = _objects(beyond, Plane(-plane.normal, -plane.offset), table_points, params)
     n_beyond = int((ids >= 0).sum())
     if n_beyond <= n_objects:
         return
@@ -364,16 +377,18 @@ def ransac_plane(points: np.ndarray, distance: float, iterations: int, rng: np.r
     return np.array([*normal, offset]), inliers
 
 
-def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: PreprocessParams) -> np.ndarray:
-    """Label each point with its object cluster (0, 1, ...) or -1 (background, too small)."""
+def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: PreprocessParams) -> tuple:
+    """``(labels, floating)``: each point's object cluster (0, 1, ...) or -1 (background, too
+    small), and the rows of each cluster left out only because its lowest point is higher than
+    ``max_base_height`` (for :func:`join_hidden`)."""
     import open3d as o3d
 
     labels = -np.ones(len(points), dtype=np.int64)
     if len(points) < params.cluster_min_points:
-        return labels
+        return labels, []
     if plane is None:
         labels[:] = 0
-        return labels
+        return labels, []
     # cluster on a voxel grid a third of the cluster distance: DBSCAN cost falls with the voxel count
     voxel = params.cluster_distance / 3.0
     inverse, _, centres = voxel_means(points, voxel)
@@ -383,7 +398,7 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
 
     e1, e2, lo, hi = _footprint(table_points, plane)
     height = plane.height(points)
-    next_id = 0
+    next_id, floating = 0, []
     for label in np.unique(point_labels[point_labels >= 0]):
         members = np.flatnonzero(point_labels == label)
         if len(members) < params.cluster_min_points:
@@ -391,16 +406,76 @@ def _objects(points: np.ndarray, plane, table_points: np.ndarray, params: Prepro
         pts = points[members]
         extent = pts.max(axis=0) - pts.min(axis=0)
         centre_uv = np.array([pts[:, :] @ e1, pts @ e2]).mean(axis=1)
-        if (
-            height[members].min() > params.max_base_height
-            or extent.max() > params.max_object_size
-            or np.any(centre_uv < lo)
-            or np.any(centre_uv > hi)
-        ):
+        if extent.max() > params.max_object_size or np.any(centre_uv < lo) or np.any(centre_uv > hi):
+            continue
+        if height[members].min() > params.max_base_height:
+            floating.append(members)
             continue
         labels[members] = next_id
         next_id += 1
-    return labels
+    return labels, floating
+
+
+JOIN_STEP = 0.002  # m, between the samples of a path through hidden space
+JOIN_PATHS = 64  # paths tried per floating cluster, from its points nearest an object
+LOWEST = 10  # a floating cluster's lowest points, whose drop to the table is looked at
+
+
+def join_hidden(points_world: np.ndarray, object_ids: np.ndarray, floating: list, plane: Plane, seen) -> int:
+    """Join floating clusters to the objects that hold them, in place; returns how many joined.
+
+    A cluster whose lowest point is higher than ``max_base_height`` above the table does not stand
+    on it (``floating``: a list of row arrays of ``points_world``). Nothing floats: where the camera
+    saw empty space beneath it (``seen``, a :class:`~normalgrasp.completion.FreeSpace`: the drop
+    from its lowest points to the table passes through space the camera saw past, for at least
+    half of them), something holds it. It joins the object (``object_ids`` >= 0) it meets along a
+    straight path that the camera could not see (every sample of the path hidden): a dumbbell's
+    upper plate above the bar it hides, a jug's handle whose arms the handle hides, a lid. A
+    cluster whose drop is hidden may stand on the table behind what hides it (a can behind a box)
+    and stays background, an obstacle only; so does one that meets no object through hidden space.
+    """
+    from scipy.spatial import cKDTree
+
+    height = plane.height(points_world)
+    joined, pending = 0, list(floating)
+    while pending:  # a cluster held by one that joined joins next
+        standing = np.flatnonzero(object_ids >= 0)
+        if not len(standing):
+            break
+        tree, still = cKDTree(points_world[standing]), []
+        for members in pending:
+            owner = _holder(points_world, height, members, standing, tree, object_ids, plane, seen)
+            if owner is None:
+                still.append(members)
+            else:
+                object_ids[members] = owner
+                joined += 1
+        if len(still) == len(pending):
+            break
+        pending = still
+    return joined
+
+
+def _holder(points_world, height, members, standing, tree, object_ids, plane, seen) -> "int | None":
+    """The object holding the floating cluster ``members`` (see :func:`join_hidden`), or None."""
+    lowest = members[np.argsort(height[members], kind="stable")[:LOWEST]]
+    drops = []
+    for row in lowest:
+        levels = np.arange(JOIN_STEP, height[row] - JOIN_STEP, JOIN_STEP)
+        drops.append(points_world[row] - levels[:, None] * plane.normal[None, :])
+    free = [~seen(d) for d in drops if len(d)]
+    if not free or np.mean([f.any() for f in free]) < 0.5:
+        return None  # its drop to the table is hidden: it may stand there, unseen
+    distance, nearest = tree.query(points_world[members])
+    order = np.argsort(distance, kind="stable")[:JOIN_PATHS]
+    best, owner = np.inf, None
+    for k in order:
+        a, b = points_world[members[k]], points_world[standing[nearest[k]]]
+        steps = np.arange(1, max(2, int(np.ceil(distance[k] / JOIN_STEP))))
+        path = a + (b - a) * (steps / max(steps[-1] + 1, 1))[:, None]
+        if distance[k] < best and np.all(seen(path)):
+            best, owner = distance[k], int(object_ids[standing[nearest[k]]])
+    return owner
 
 
 def _footprint(table_points: np.ndarray, plane: Plane) -> tuple:
