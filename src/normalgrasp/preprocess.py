@@ -459,23 +459,33 @@ def join_hidden(points_world: np.ndarray, object_ids: np.ndarray, floating: list
 def _holder(points_world, height, members, standing, tree, object_ids, plane, seen) -> "int | None":
     """The object holding the floating cluster ``members`` (see :func:`join_hidden`), or None."""
     lowest = members[np.argsort(height[members], kind="stable")[:LOWEST]]
-    drops = []
-    for row in lowest:
-        levels = np.arange(JOIN_STEP, height[row] - JOIN_STEP, JOIN_STEP)
-        drops.append(points_world[row] - levels[:, None] * plane.normal[None, :])
-    free = [~seen(d) for d in drops if len(d)]
-    if not free or np.mean([f.any() for f in free]) < 0.5:
+    drops = [points_world[row] - np.arange(JOIN_STEP, height[row] - JOIN_STEP, JOIN_STEP)[:, None] * plane.normal[None, :]
+             for row in lowest]
+    free = _free_on(seen, [d for d in drops if len(d)])
+    if not len(free) or np.mean(free) < 0.5:
         return None  # its drop to the table is hidden: it may stand there, unseen
     distance, nearest = tree.query(points_world[members])
     order = np.argsort(distance, kind="stable")[:JOIN_PATHS]
-    best, owner = np.inf, None
+    paths = []
     for k in order:
         a, b = points_world[members[k]], points_world[standing[nearest[k]]]
         steps = np.arange(1, max(2, int(np.ceil(distance[k] / JOIN_STEP))))
-        path = a + (b - a) * (steps / max(steps[-1] + 1, 1))[:, None]
-        if distance[k] < best and np.all(seen(path)):
-            best, owner = distance[k], int(object_ids[standing[nearest[k]]])
-    return owner
+        paths.append(a + (b - a) * (steps / (steps[-1] + 1))[:, None])
+    hidden = ~_free_on(seen, paths)
+    if not hidden.any():
+        return None
+    k = order[np.flatnonzero(hidden)[np.argmin(distance[order[hidden]])]]  # the shortest hidden path
+    return int(object_ids[standing[nearest[k]]])
+
+
+def _free_on(seen, paths: list) -> np.ndarray:
+    """``(len(paths),)`` bool: True where a path of points ``(s, 3)``, s >= 1, passes through space
+    the camera saw empty; one lookup for all of them."""
+    if not paths:
+        return np.zeros(0, bool)
+    lengths = np.array([len(p) for p in paths], np.int64)
+    free = ~seen(np.concatenate(paths))
+    return np.maximum.reduceat(free, np.cumsum(lengths) - lengths)
 
 
 def _footprint(table_points: np.ndarray, plane: Plane) -> tuple:
