@@ -265,8 +265,8 @@ def _load(points, normals, units, camera2world, viewpoint_world, config: Detecto
 
 def _preprocess(cloud: Cloud, config: DetectorConfig, report: _Report) -> Scene:
     single_view = config.normals.orientation == "camera"
-    view = (lambda up_world: FreeSpace(cloud.camera_position_world, cloud.points_world, config.completion, up_world)) \
-        if single_view else None
+    view = (lambda up_world, centre_world: FreeSpace(cloud.camera_position_world, cloud.points_world, config.completion,
+                                                     up_world, centre_world)) if single_view else None
     scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess, config.seed, view)
     if single_view:  # a single view's normals face its viewpoint: it must have seen the cloud
         check_viewpoint(np.concatenate([scene.points_world, scene.table_points_world]), cloud.camera_position_world,
@@ -303,7 +303,10 @@ def _segmentation(scene: Scene, surface: Surface, config: DetectorConfig, report
 def view_free_space(cloud: Cloud, scene: Scene, params) -> FreeSpace:
     """What the single view ``cloud`` saw (:class:`~normalgrasp.completion.FreeSpace`), its view
     bins laid out about the line of sight to the preprocessed ``scene``'s objects and the table's
-    vertical: moving the scene and the camera together moves the bins with them."""
+    vertical: moving the scene and the camera together moves the bins with them (the one
+    pre-processing built, if it did)."""
+    if scene.free_space is not None:
+        return scene.free_space
     up_world = None if scene.plane is None else scene.plane.normal
     centre_world = scene.points_world.mean(axis=0) if len(scene.points_world) else None
     return FreeSpace(cloud.camera_position_world, cloud.points_world, params, up_world, centre_world)

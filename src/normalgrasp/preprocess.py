@@ -119,6 +119,8 @@ class Scene:
     neighbours, neighbour_distances : (m, k) the outlier removal's nearest neighbours of each
         kept point among the kept points (rows of points_world, ascending distance in metres,
         -1 and inf where a neighbour was removed), or None; the normals stage reuses them
+    free_space : what the single view saw (:class:`~normalgrasp.completion.FreeSpace`), where
+        :func:`join_hidden` needed it, else None (completion builds it)
     """
 
     points_world: np.ndarray
@@ -132,15 +134,17 @@ class Scene:
     counts: dict
     neighbours: "np.ndarray | None" = None
     neighbour_distances: "np.ndarray | None" = None
+    free_space: object = None
 
 
 def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, params: PreprocessParams, seed: int = 0,
                view=None) -> Scene:
     """Crop, find the table, remove outliers and find the objects of ``points_world (n, 3)``.
 
-    view : for a single view, ``view(up_world)`` gives what the camera saw (a
-    :class:`~normalgrasp.completion.FreeSpace`, its bins laid out about the table's vertical), for
-    ``params.join_hidden``; None for a cloud that is not one view.
+    view : for a single view, ``view(up_world, centre_world)`` gives what the camera saw (a
+    :class:`~normalgrasp.completion.FreeSpace`, its bins laid out about the table's vertical and
+    the line of sight to the points kept above it), for ``params.join_hidden``; None for a cloud
+    that is not one view. Where it was built, ``Scene.free_space`` keeps it for completion.
 
     Raises InputError when there is no plane (with ``table=True``). A scene with a plane and no
     object is returned with an empty ``object_mask``; the pipeline reports it as "no grasp".
@@ -196,8 +200,10 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         neighbours, neighbour_distances = _among(keep, neighbours[keep], neighbour_distances[keep])
 
     object_ids, floating = _objects(points, plane, table_points, params)
+    free_space = None
     if floating and params.join_hidden and view is not None:
-        joined = join_hidden(points, object_ids, floating, plane, view(plane.normal))
+        free_space = view(plane.normal, points.mean(axis=0))
+        joined = join_hidden(points, object_ids, floating, plane, free_space)
         if joined:
             counts["joined_through_hidden_space"] = joined
     object_mask = object_ids >= 0
@@ -212,7 +218,7 @@ def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, para
         roi_min = roi_max = np.zeros(3)
     counts["out"] = int(object_mask.sum())
     return Scene(points, object_mask, object_ids, plane, roi_min, roi_max, index, table_points, counts,
-                 neighbours, neighbour_distances)
+                 neighbours, neighbour_distances, free_space)
 
 
 def roi_index(points_world: np.ndarray, params: PreprocessParams) -> np.ndarray:
