@@ -9,6 +9,7 @@ from conftest import REAL, needs_shared
 from scipy.spatial import cKDTree
 
 from normalgrasp import detect, load_cloud, reference
+from normalgrasp.io import _load_numpy
 from normalgrasp.preprocess import Plane
 
 CAPTURES = ["gpd/table_mug.pcd", "pcl/table_scene_mug_stereo_textured.pcd"] + [
@@ -26,7 +27,7 @@ def capture(name):
 def object_box(name):
     """Bounding box of the object, from the capture's own segmentation where it has one."""
     if name.startswith("6dof_graspnet"):
-        data = np.load(REAL / name, allow_pickle=True, encoding="latin1").item()
+        data = _load_numpy(REAL / name, "capture")  # the library's loader: arrays only, no code run
         obj = data["smoothed_object_pc"]
         return obj.min(axis=0) - 0.01, obj.max(axis=0) + 0.01
     return None
