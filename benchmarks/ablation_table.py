@@ -27,6 +27,7 @@ RUNS = [
     ("partial_no_guess_discount", "partial, default with guessed contacts scored as seen"),
     ("partial_no_holding", "partial, default without holding in the ranking"),
     ("partial_no_walls", "partial, default without the guessed sides under a seen outline"),
+    ("partial_no_join", "partial, default with parts held through hidden space left background"),
     ("partial_thesis", "partial, thesis method (`--config thesis`)"),
     ("partial_thesis_cone", "partial, thesis method + approach cone"),
     ("partial_all", "partial, default + approach cone"),
