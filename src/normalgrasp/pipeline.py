@@ -265,8 +265,7 @@ def _load(points, normals, units, camera2world, viewpoint_world, config: Detecto
 
 def _preprocess(cloud: Cloud, config: DetectorConfig, report: _Report) -> Scene:
     single_view = config.normals.orientation == "camera"
-    view = (lambda up_world, centre_world: FreeSpace(cloud.camera_position_world, cloud.points_world, config.completion,
-                                                     up_world, centre_world)) if single_view else None
+    view = _view(cloud, config.completion) if single_view else None
     scene = preprocess(cloud.points_world, cloud.camera_position_world, config.preprocess, config.seed, view)
     if single_view:  # a single view's normals face its viewpoint: it must have seen the cloud
         check_viewpoint(np.concatenate([scene.points_world, scene.table_points_world]), cloud.camera_position_world,
@@ -309,7 +308,14 @@ def view_free_space(cloud: Cloud, scene: Scene, params) -> FreeSpace:
         return scene.free_space
     up_world = None if scene.plane is None else scene.plane.normal
     centre_world = scene.points_world.mean(axis=0) if len(scene.points_world) else None
-    return FreeSpace(cloud.camera_position_world, cloud.points_world, params, up_world, centre_world)
+    return _view(cloud, params)(up_world, centre_world)
+
+
+def _view(cloud: Cloud, params):
+    """``view(up_world, centre_world)``: what the single view ``cloud`` saw, its bins laid out about
+    the table's vertical and the line of sight to ``centre_world`` (:func:`preprocess`'s ``view``)."""
+    return lambda up_world, centre_world: FreeSpace(cloud.camera_position_world, cloud.points_world, params, up_world,
+                                                    centre_world)
 
 
 def _completion(cloud: Cloud, scene: Scene, surface: Surface, config: DetectorConfig, report: _Report) -> Surface:

@@ -15,11 +15,15 @@ for a single view (:func:`check_viewpoint`), a viewpoint that cannot have seen t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import InputError
 from .spatial import nearest_neighbours, thinned, voxel_means
+
+if TYPE_CHECKING:
+    from .completion import FreeSpace
 
 
 MIN_OBJECT_HEIGHT = 0.004  # m: below this even a clean sensor's table noise passes for an object
@@ -134,7 +138,7 @@ class Scene:
     counts: dict
     neighbours: "np.ndarray | None" = None
     neighbour_distances: "np.ndarray | None" = None
-    free_space: object = None
+    free_space: "FreeSpace | None" = None
 
 
 def preprocess(points_world: np.ndarray, camera_position_world: np.ndarray, params: PreprocessParams, seed: int = 0,
