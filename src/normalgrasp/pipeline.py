@@ -372,8 +372,9 @@ def _contacts(scene: Scene, surface: Surface, samples: Samples, config: Detector
         points_world, normals_world, s.grid, s.samples_world, s.x, s.u, s.v, s.widths, g, params, s.rotations, guessed)
     cands = candidates_from_contacts(status, s_min, s_max, score, s.samples_world, s.x, s.u, s.v, g, params,
                                      s.rotations, n_guessed, n_left, n_right)
-    deeper = (depth_variants(s.samples_world, s.x, s.u, s.v, s.rotations, scene.plane, g,
-                             config.collision.plane_clearance, params.contact_depth)
+    tips = max(config.sampling.tip_clearance, config.collision.plane_clearance)
+    deeper = (depth_variants(s.samples_world, s.x, s.u, s.v, s.rotations, scene.plane, g, tips, params.contact_depth,
+                             least=config.collision.plane_clearance)
               if config.sampling.search_depth else ([],) * 3)
     if len(deeper[0]):
         cands = cands.concat(close_at_depths(points_world, normals_world, s.grid, s.samples_world, s.x, s.u, s.v,

@@ -45,6 +45,12 @@ class SamplingParams:
     surface of a low object would put the lower finger through the table (0 disables).
     search_depth : where a centred pad would put the fingertips into the table, also try the hand
     drawn back along its approach (:func:`depth_variants`); False is the thesis's centred pad.
+    tip_clearance : the fingertips' height (m) above the table that the depth search aims for:
+    5 mm, so that a few millimetres of execution error along the approach do not put them on
+    the table. Where a centred pad would put them lower than ``collision.plane_clearance`` (the
+    least the hand may keep, 3 mm), the hand is also tried at that height: a low object (an 8 mm
+    wrench) may need the pads' lowest 2 mm. The robustness pass, which moves the hand by up to
+    5 mm, chooses between them (docs/method.md departure 35).
     outline_axes : a sample within half a pad of guessed surface whose normal is level (an
     object's side guessed under its seen outline, :func:`normalgrasp.completion.walls`) also gets
     that side's closing axis (:func:`outline_duplicates`): a top seen edge on gives a pad no
@@ -59,6 +65,7 @@ class SamplingParams:
     rotations: int = 12
     level_below: float = 0.04
     search_depth: bool = True
+    tip_clearance: float = 0.005
     outline_axes: bool = True
 
     def __post_init__(self):
@@ -70,6 +77,8 @@ class SamplingParams:
             raise ConfigError("sampling.max_per_object must be >= 0 (0: no limit) and max_samples >= 1")
         if not self.spacing > 0:
             raise ConfigError(f"sampling.spacing must be > 0 m, got {self.spacing}")
+        if not 0 <= self.tip_clearance <= 0.05:
+            raise ConfigError(f"sampling.tip_clearance must be 0-0.05 m, got {self.tip_clearance}")
         if self.method not in METHODS:
             raise ConfigError(f"sampling.method must be one of {METHODS}, got {self.method!r}")
         if not 1 <= self.rotations <= 360:
@@ -265,7 +274,8 @@ def rotation_basis(u: np.ndarray, v: np.ndarray, rotations: int, j: np.ndarray):
     return y, z
 
 
-def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clearance: float, contact_depth: float):
+def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clearance: float, contact_depth: float,
+                   least: "float | None" = None):
     """Hand depths for the (sample, rotation) pairs whose fingertips come near the table (beyond
     the thesis, which centres the pad on the sampled contact; GPD searches the depth too).
 
@@ -273,13 +283,16 @@ def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clear
     height ``tip`` above the table when the pad is centred on the sample:
 
     * ``tip < clearance``: the fingertips would be in the table (a contact less than half a pad
-      above it). The hand is drawn back along its approach just far enough that they stay
-      ``clearance`` (m) above it;
+      above it) or nearer it than ``clearance`` (m). The hand is drawn back along its approach
+      just far enough that they stay ``clearance`` above it;
     * ``clearance <= tip < pad_height``: the hand is also tried pushed in until the fingertips
       are ``clearance`` above the table. A low object is held below its widest section; pads
-      that close above it (a marker, a can lying down) squeeze it out downwards.
+      that close above it (a marker, a can lying down) squeeze it out downwards;
+    * ``least`` (m, below ``clearance``; None: no such pairs): where ``tip < least``, the hand is
+      also tried drawn back only until they are ``least`` above the table, the least the
+      collision test allows: the lowest objects need the pads' lowest millimetres.
 
-    Both by at most ``pad_height / 2 - contact_depth``, so that the sample stays on the pad.
+    Each by at most ``pad_height / 2 - contact_depth``, so that the sample stays on the pad.
     Returns ``(sample, rotation, depth)``: int, int and float (m) arrays over the pairs; the hand
     of pair (i, j) is moved by ``-depth`` along its approach (negative: further in).
     """
@@ -299,7 +312,14 @@ def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clear
     y, z = rotation_basis(u[i], v[i], rotations, j)
     down = -(z @ up)  # how steeply the approach points at the table
     tip = height[i] - 0.5 * gripper.pad_height * down - half_y * np.abs(y @ up) - reach * np.abs(x[i] @ up)
-    move = (clearance - tip) / np.maximum(down, 1e-9)  # > 0: back out of the table; < 0: further in, to it
+    steep = np.maximum(down, 1e-9)
+    move = (clearance - tip) / steep  # > 0: back out of the table; < 0: further in, to it
     keep = np.flatnonzero((down > 0.25) & (tip < gripper.pad_height) & (np.abs(move) > 0.002))
-    depth = np.clip(move[keep] + 0.0005 * np.sign(move[keep]), -deepest, deepest)
+    if least is not None and least < clearance:
+        low = (least - tip) / steep
+        lowest = np.flatnonzero((down > 0.25) & (low > 0.002))  # drawn back to the least height only
+        keep, move = np.concatenate([keep, lowest]), np.concatenate([move[keep], low[lowest]])
+    else:
+        move = move[keep]
+    depth = np.clip(move + 0.0005 * np.sign(move), -deepest, deepest)
     return i[keep], j[keep], depth
