@@ -140,6 +140,27 @@ def test_a_low_box_is_grasped_with_the_pads_lower_part_and_the_fingertips_above_
     assert np.all(np.abs(searched.widths - 0.05) < 0.006)
 
 
+@pytest.mark.parametrize("height, tips_mm", [(0.006, [3.0]), (0.009, [3.5, 5.5]), (0.0125, [5.5]), (0.018, [5.5]),
+                                             (0.04, [])])
+def test_the_depth_search_aims_the_fingertips_5_mm_above_the_table_and_3_mm_only_where_lower(height, tips_mm):
+    # one sample on a vertical side at `height`, the hand straight down: a centred pad puts the
+    # fingertips pad_height / 2 = 8.75 mm below the sample (departure 35)
+    from normalgrasp.preprocess import Plane
+    from normalgrasp.sampling import depth_variants
+
+    g, p, c = GripperGeometry(), CollisionParams(), ContactParams()
+    table = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    x, u, v = np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]), np.array([[0.0, 0.0, -1.0]])  # rotation 0: y = u, z = v
+    i, j, depth = depth_variants(np.array([[0.0, 0.0, height]]), x, u, v, 1, table, g, 0.005, c.contact_depth,
+                                 least=p.plane_clearance)
+    assert np.all(i == 0) and np.all(j == 0)
+    # the lowest edge of the pads: the fingertips' centre line less the fingers' half depth, which is level here
+    tips = height - 0.5 * g.pad_height + depth
+    # half a millimetre over 3 or 5 mm; at 6 mm the sample reaches at most 5.75 mm down the pad: 3.0 mm, once
+    assert sorted(np.round(1000 * tips, 1)) == tips_mm
+    assert np.all(tips >= p.plane_clearance)  # every variant passes the collision test's table clearance
+
+
 def test_guessed_sides_give_no_grasp_across_a_low_box_corners():
     size = (0.05, 0.05, 0.012)
     points, camera2world = _box_view(size, eye=(-0.35, -0.2, 0.55))

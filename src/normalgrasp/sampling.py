@@ -292,7 +292,9 @@ def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clear
       also tried drawn back only until they are ``least`` above the table, the least the
       collision test allows: the lowest objects need the pads' lowest millimetres.
 
-    Each by at most ``pad_height / 2 - contact_depth``, so that the sample stays on the pad.
+    Each ends half a millimetre above its height, by at most ``pad_height / 2 - contact_depth``,
+    so that the sample stays on the pad. (Until session 15 a hand pushed in went half a
+    millimetre below ``clearance``, where the collision test refused every one.)
     Returns ``(sample, rotation, depth)``: int, int and float (m) arrays over the pairs; the hand
     of pair (i, j) is moved by ``-depth`` along its approach (negative: further in).
     """
@@ -314,12 +316,14 @@ def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clear
     tip = height[i] - 0.5 * gripper.pad_height * down - half_y * np.abs(y @ up) - reach * np.abs(x[i] @ up)
     steep = np.maximum(down, 1e-9)
     move = (clearance - tip) / steep  # > 0: back out of the table; < 0: further in, to it
-    keep = np.flatnonzero((down > 0.25) & (tip < gripper.pad_height) & (np.abs(move) > 0.002))
+    keep = np.flatnonzero((down > 0.25) & (tip < gripper.pad_height) & ((move > 0) | (move < -0.002)))
+    depth = np.clip(move[keep] + 0.0005, -deepest, deepest)  # half a millimetre over the height, either way
     if least is not None and least < clearance:
         low = (least - tip) / steep
-        lowest = np.flatnonzero((down > 0.25) & (low > 0.002))  # drawn back to the least height only
-        keep, move = np.concatenate([keep, lowest]), np.concatenate([move[keep], low[lowest]])
-    else:
-        move = move[keep]
-    depth = np.clip(move + 0.0005 * np.sign(move), -deepest, deepest)
+        lowest = np.flatnonzero((down > 0.25) & (low > 0))  # also drawn back to the least height only
+        depth_low = np.clip(low[lowest] + 0.0005, -deepest, deepest)
+        aimed = np.full(len(i), np.nan)
+        aimed[keep] = depth
+        other = np.flatnonzero(~np.isclose(depth_low, aimed[lowest], rtol=0.0, atol=1e-6))  # not the same clipped depth
+        keep, depth = np.concatenate([keep, lowest[other]]), np.concatenate([depth, depth_low[other]])
     return i[keep], j[keep], depth
