@@ -285,8 +285,8 @@ def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clear
     * ``tip < clearance``: the fingertips would be in the table (a contact less than half a pad
       above it) or nearer it than ``clearance`` (m). The hand is drawn back along its approach
       just far enough that they stay ``clearance`` above it;
-    * ``clearance <= tip < pad_height``: the hand is also tried pushed in until the fingertips
-      are ``clearance`` above the table. A low object is held below its widest section; pads
+    * ``clearance + 2 mm < tip < pad_height`` (along the approach): the hand is also tried
+      pushed in until the fingertips are ``clearance`` above the table. A low object is held below its widest section; pads
       that close above it (a marker, a can lying down) squeeze it out downwards;
     * ``least`` (m, below ``clearance``; None: no such pairs): where ``tip < least``, the hand is
       also tried drawn back only until they are ``least`` above the table, the least the
