@@ -294,7 +294,7 @@ def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clear
 
     Each ends half a millimetre above its height, by at most ``pad_height / 2 - contact_depth``,
     so that the sample stays on the pad. (Until session 15 a hand pushed in went half a
-    millimetre below ``clearance``, where the collision test refused every one.)
+    millimetre below ``clearance`` where the pad let it, and the collision test refused it.)
     Returns ``(sample, rotation, depth)``: int, int and float (m) arrays over the pairs; the hand
     of pair (i, j) is moved by ``-depth`` along its approach (negative: further in).
     """
