@@ -18,19 +18,18 @@ from pathlib import Path
 
 import numpy as np
 
-from normalgrasp.collision import CollisionParams, boxes_world
+from normalgrasp.collision import CollisionParams, lowest_corners
 from normalgrasp.gripper import GripperGeometry, Hand
+from normalgrasp.preprocess import Plane
 
 BINS_MM = (0.0, 3.5, 4.5, 5.5, 7.5, 10.0, np.inf)
+TABLE = Plane(np.array([0.0, 0.0, 1.0]), 0.0)  # the simulator's table top
 
 
 def lowest_finger_corner(grasp2world: np.ndarray, gripper, opening: float) -> float:
     """Height (m) above z = 0 of the lowest corner of the two finger boxes at ``opening``."""
     centres, halves = Hand(gripper).open(np.array([opening]), CollisionParams())
-    pose = grasp2world[None]
-    up_local = pose[0, :3, :3].T @ np.array([0.0, 0.0, 1.0])
-    heights = boxes_world(pose, centres)[0, :, 2] - halves[0] @ np.abs(up_local)
-    return float(heights[1:].min())  # boxes: palm, left finger, right finger
+    return float(lowest_corners(grasp2world[None], centres, halves, TABLE)[0, 1:].min())  # boxes: palm, fingers
 
 
 def main(argv=None) -> int:

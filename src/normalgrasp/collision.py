@@ -187,15 +187,19 @@ def boxes_world(grasps2world: np.ndarray, centres: np.ndarray):
     return centres @ grasps2world[:, :3, :3].transpose(0, 2, 1) + grasps2world[:, None, :3, 3]
 
 
+def lowest_corners(grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, plane) -> np.ndarray:
+    """``(n, b)`` height (m) above ``plane`` of each box's lowest corner."""
+    normal_local = np.einsum("nij,i->nj", grasps2world[:, :3, :3], plane.normal)  # plane normal in each gripper frame
+    centre_height = plane.height(boxes_world(grasps2world, centres).reshape(-1, 3)).reshape(centres.shape[:2])
+    return centre_height - (halves @ np.abs(normal_local)[:, :, None])[:, :, 0]
+
+
 def above_plane(grasps2world: np.ndarray, centres: np.ndarray, halves: np.ndarray, plane, clearance) -> np.ndarray:
     """True where every box's lowest corner is at least ``clearance`` (m, one value or one per
     box) above ``plane``."""
     if plane is None:
         return np.ones(len(grasps2world), dtype=bool)
-    normal_local = np.einsum("nij,i->nj", grasps2world[:, :3, :3], plane.normal)  # plane normal in each gripper frame
-    centre_height = plane.height(boxes_world(grasps2world, centres).reshape(-1, 3)).reshape(centres.shape[:2])
-    lowest = centre_height - (halves @ np.abs(normal_local)[:, :, None])[:, :, 0]
-    return np.all(lowest >= clearance, axis=1)
+    return np.all(lowest_corners(grasps2world, centres, halves, plane) >= clearance, axis=1)
 
 
 def clear_of_table(grasps2world: np.ndarray, gripper, widths: np.ndarray, openings: np.ndarray, plane,

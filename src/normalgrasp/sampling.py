@@ -50,7 +50,8 @@ class SamplingParams:
     the table. Where a centred pad would put them lower than ``collision.plane_clearance`` (the
     least the hand may keep, 3 mm), the hand is also tried at that height: a low object (an 8 mm
     wrench) may need the pads' lowest 2 mm. The robustness pass, which moves the hand by up to
-    5 mm, chooses between them (docs/method.md departure 35).
+    5 mm, chooses between them (docs/method.md departure 35). A value below
+    ``collision.plane_clearance`` aims at that clearance.
     outline_axes : a sample within half a pad of guessed surface whose normal is level (an
     object's side guessed under its seen outline, :func:`normalgrasp.completion.walls`) also gets
     that side's closing axis (:func:`outline_duplicates`): a top seen edge on gives a pad no
@@ -286,8 +287,9 @@ def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clear
       above it) or nearer it than ``clearance`` (m). The hand is drawn back along its approach
       just far enough that they stay ``clearance`` above it;
     * ``clearance + 2 mm < tip < pad_height`` (along the approach): the hand is also tried
-      pushed in until the fingertips are ``clearance`` above the table. A low object is held below its widest section; pads
-      that close above it (a marker, a can lying down) squeeze it out downwards;
+      pushed in until the fingertips are ``clearance`` above the table. A low object is held
+      below its widest section; pads that close above it (a marker, a can lying down) squeeze it
+      out downwards;
     * ``least`` (m, below ``clearance``; None: no such pairs): where ``tip < least``, the hand is
       also tried drawn back only until they are ``least`` above the table, the least the
       collision test allows: the lowest objects need the pads' lowest millimetres.
@@ -322,8 +324,7 @@ def depth_variants(samples_world, x, u, v, rotations: int, plane, gripper, clear
         low = (least - tip) / steep
         lowest = np.flatnonzero((down > 0.25) & (low > 0))  # also drawn back to the least height only
         depth_low = np.clip(low[lowest] + 0.0005, -deepest, deepest)
-        aimed = np.full(len(i), np.nan)
-        aimed[keep] = depth
-        other = np.flatnonzero(~np.isclose(depth_low, aimed[lowest], rtol=0.0, atol=1e-6))  # not the same clipped depth
+        aimed = depth[np.searchsorted(keep, lowest)]  # every such pair is drawn back to clearance too
+        other = np.flatnonzero(depth_low < aimed - 1e-6)  # not the same clipped depth
         keep, depth = np.concatenate([keep, lowest[other]]), np.concatenate([depth, depth_low[other]])
     return i[keep], j[keep], depth
