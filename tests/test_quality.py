@@ -352,19 +352,14 @@ def _one_closing(width, n_guessed):
         dict(n_guessed=n_guessed * one.astype(np.int32), n_left=10 * one.astype(np.int32), n_right=10 * one.astype(np.int32))
 
 
-@pytest.mark.parametrize("n_guessed, uneven, rooms_mm, offset_mm", [
-    (0, True, (4.5, 4.5), 0.0), (5, True, (10 - 26 * 7 / 27, 25 - 26 * 20 / 27), 0.5 * (15 - 26 * 13 / 27)),
-    (0, False, (4.5, 4.5), 0.0), (5, False, (3.5, 5.5), 1.0)])
-def test_a_guessed_far_contact_gets_the_room_it_needs_and_the_seen_one_keeps_its_own(n_guessed, uneven, rooms_mm,
-                                                                                       offset_mm):
+@pytest.mark.parametrize("n_guessed, rooms_mm, offset_mm", [(0, (4.5, 4.5), 0.0), (5, (3.5, 5.5), 1.0)])
+def test_a_guessed_far_contact_gets_the_room_it_needs_and_the_seen_one_keeps_its_own(n_guessed, rooms_mm, offset_mm):
     # a 91 mm pair in the 100 mm hand: 9 mm to share. Seen both sides: 4.5 mm each (min_room 3 mm).
-    # Far side guessed: the pads ask for 10 and 25 mm, 26 mm more than the hand has; each gives up
-    # room in proportion to what it has beyond its least (7 and 20 mm): 3.26 / 5.74 mm, the centre
-    # 1.24 mm beyond the contacts' midpoint. Sessions 8-15 (uneven_rooms off): each its least (3, 5
-    # mm) and the last millimetre shared, 3.5 / 5.5. The symmetric split (4.5 < 5) refused it.
+    # Far side guessed: it needs 5 mm, the seen side 3 mm, the last millimetre is shared: 5.5 / 3.5,
+    # the centre 1 mm beyond the contacts' midpoint. The symmetric split (4.5 < 5) refused it.
     from normalgrasp.contacts import candidates_from_contacts, required_rooms
 
-    g, params = GripperGeometry(), ContactParams(uneven_rooms=uneven)
+    g, params = GripperGeometry(), ContactParams()
     assert g.max_opening == pytest.approx(0.10)
     arrays, counts = _one_closing(0.091, n_guessed)
     cands = candidates_from_contacts(*arrays, g, params, 1, **counts)
@@ -383,22 +378,6 @@ def test_a_guessed_far_contact_gets_the_room_it_needs_and_the_seen_one_keeps_its
     assert left_inner == pytest.approx(0.0 - p.sweep_tolerance)
     assert right_inner == pytest.approx(0.091 + p.sweep_tolerance)
     assert centre_x + centres[0, 1, 0] - halves[0, 1, 0] == pytest.approx(centre_x - 0.05 - g.finger_thickness)
-
-
-@pytest.mark.parametrize("width_mm, rooms_mm", [(50, (10, 25)), (65, (10, 25)), (85, (10 - 20 * 7 / 27, 25 - 20 * 20 / 27))])
-def test_the_guessed_side_gets_the_room_its_uncertainty_asks_for(width_mm, rooms_mm):
-    # Where the hand opens far enough, the seen pad stands 1 cm off its contact and the guessed one
-    # 2.5 cm: the opening is the width + 35 mm (sessions 8-15: + 50 mm, 25 mm a side). Where it
-    # does not (85 mm in the 100 mm hand: 15 mm for 35), the guessed side keeps most of the room.
-    from normalgrasp.contacts import candidates_from_contacts
-
-    g, params = GripperGeometry(), ContactParams()
-    arrays, counts = _one_closing(width_mm / 1000, 5)
-    cands = candidates_from_contacts(*arrays, g, params, 1, **counts)
-    assert 1000 * cands.openings[0] == pytest.approx(min(width_mm + 35, 100))
-    np.testing.assert_allclose(1000 * cands.rooms()[0], rooms_mm, atol=1e-9)
-    seen = candidates_from_contacts(*_one_closing(width_mm / 1000, 0)[0], g, params, 1, **_one_closing(width_mm / 1000, 0)[1])
-    assert seen.offset[0] == 0.0 and 1000 * seen.openings[0] == pytest.approx(min(width_mm + 20, 100))
 
 
 def test_a_guessed_far_contact_without_its_room_is_refused():

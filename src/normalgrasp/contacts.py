@@ -8,10 +8,8 @@ the points within ``contact_depth`` of each are the contact points the score is 
 moved to the midpoint of the two contacts, so a symmetric gripper closing from there touches
 both at once, and the reported width is the distance between the contacts. Where the far
 contact was guessed by completion, the centre moves on towards it by ``centre_offset``: each pad
-is given the room its contact asks for (``pregrasp_clearance`` beside a seen surface,
-``completed_clearance`` beside a guessed one, whose place is uncertain), and where the gripper's
-opening cannot give both, each gives up room in proportion to what it has beyond the least it
-needs (``min_room``, ``min_room_guessed``) (:func:`split_rooms`).
+first gets the room its contact needs (``min_room`` beside a seen surface, ``min_room_guessed``
+beside a guessed one) and the rest of the opening is shared equally.
 """
 
 from __future__ import annotations
@@ -45,13 +43,9 @@ class ContactParams:
     min_room : the opening must leave at least this much room (m) between each pad and its
     contact: the opening is capped by the gripper, and a pad that grazes the surface on its way
     in pushes the object. min_room_guessed : the same where a contact is guessed by completion,
-    whose far side may lie farther out than guessed. The opening must exceed the contact width
-    by ``min_room + min_room_guessed`` where the far contact is guessed.
-    uneven_rooms : each pad gets the room its own contact asks for (``pregrasp_clearance`` beside
-    a seen contact, ``completed_clearance`` beside a guessed one), and where the gripper cannot
-    open that far each gives up room in proportion to its room beyond the least it needs
-    (:func:`split_rooms`). False: both pads get the larger clearance, each its least room first
-    and the rest shared equally (sessions 8-15).
+    whose far side may lie farther out than guessed. Each pad gets its own room and the rest of
+    the opening is shared equally (:func:`centre_offset`), so the opening must exceed the
+    contact width by ``min_room + min_room_guessed`` where the far contact is guessed.
     discount_guessed : weigh guessed contacts as surfaces of unknown normal in the score (see
     :func:`candidates_from_contacts`); False scores them as if seen (sessions 1-4)."""
 
@@ -62,7 +56,6 @@ class ContactParams:
     completed_clearance: float = 0.025
     min_room: float = 0.003
     min_room_guessed: float = 0.005
-    uneven_rooms: bool = True
     discount_guessed: bool = True
 
     def __post_init__(self):
@@ -90,7 +83,7 @@ class Candidates:
     widths : (n,) contact width, m; openings : (n,) pre-grasp opening, m; scores : (n,);
     guessed : (n,) bool, a pad touches points guessed by completion; shift : (n,) how far (m) the grasp centre
     lies from the sample along the closing axis, at the contacts' midpoint; offset : (n,) how far (m)
-    the grasp centre lies beyond that midpoint, towards the right pad (+x, :func:`split_rooms`);
+    the grasp centre lies beyond that midpoint, towards the right pad (+x, :func:`centre_offset`);
     sample, rotation, width_index : (n,) int, where
     each came from; depth : (n,) how far (m) the hand is drawn back along its approach from the
     centred pad (:func:`normalgrasp.sampling.depth_variants`). Poses are built on demand
@@ -249,9 +242,10 @@ def candidates_from_contacts(status, s_min, s_max, score, samples_world, x, u, v
         if params.discount_guessed:
             scores = (1.0 - fraction) * scores + fraction * UNKNOWN_SIMILARITY
     guessed = fraction > 0
-    openings, offsets = split_rooms(widths, guessed, gripper.max_opening, params)
+    clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
+    openings = np.minimum(widths + 2 * clearance, gripper.max_opening)
     return Candidates(widths, openings, scores, guessed, 0.5 * (lo + hi), i, j, k, np.zeros(len(flat)),
-                      offsets, frames=(samples_world, x, u, v, rotations))
+                      centre_offset(guessed, params), frames=(samples_world, x, u, v, rotations))
 
 
 def required_rooms(guessed: np.ndarray, params: ContactParams) -> np.ndarray:
@@ -262,39 +256,19 @@ def required_rooms(guessed: np.ndarray, params: ContactParams) -> np.ndarray:
                      np.where(guessed, params.min_room_guessed, params.min_room)], axis=1)
 
 
-def split_rooms(widths: np.ndarray, guessed: np.ndarray, max_opening: float, params: ContactParams) -> tuple:
-    """``(openings (n,), offsets (n,))``: the pre-grasp opening (m) and how far (m) the grasp centre
-    lies beyond the contacts' midpoint towards the right pad, for contacts ``widths`` apart.
+def centre_offset(guessed: np.ndarray, params: ContactParams) -> np.ndarray:
+    """``(n,)`` how far (m) the grasp centre lies beyond the contacts' midpoint towards the right pad.
 
-    Each pad is given the room its contact asks for: ``pregrasp_clearance`` (1 cm) beside a seen
-    surface, which is where the camera put it, give or take the arm's error; ``completed_clearance``
-    (2.5 cm) beside a guessed one, whose place is a guess (completion's far side lies inside the
-    object by a median 4.6-8.8 mm, ``benchmarks/completion_error.py``). The opening is their sum
-    and the width, capped by the gripper. Where the cap takes room, each pad gives up room in
-    proportion to its room beyond the least it needs (:func:`required_rooms`): 7 : 20 between a
-    seen and a guessed contact, so the uncertain side keeps most of what is left. Both seen: an
-    even split, as before. ``uneven_rooms = False`` is sessions 8-15's rule: the larger clearance
-    on both sides, each pad's least room first and the rest shared equally (a 1 mm offset).
-
-    A symmetric gripper closing from this centre touches the seen side first and pushes the
-    object along the closing axis by half the difference between the far pad's real gap and the
-    near pad's; the far surface lying beyond the guess, as it mostly does, shortens that push.
+    Each pad first gets the room its contact needs (:func:`required_rooms`) and the rest of the
+    opening is shared equally, so the centre moves by half the difference of the two needs: 1 mm
+    with the defaults where the right pad's contact is guessed, 0 where both were seen. The seen
+    contact is where the camera put it; the guessed one may lie farther out (completion's far
+    side lies inside the object by a median 4.6-8.8 mm, ``benchmarks/completion_error.py``), and
+    a symmetric gripper closing from this centre pushes the object by half the difference of the
+    two rooms at most before both pads touch.
     """
-    widths = np.asarray(widths, dtype=float)
-    guessed = np.asarray(guessed, bool)
     need = required_rooms(guessed, params)
-    if not params.uneven_rooms:
-        clearance = np.where(guessed, params.completed_clearance, params.pregrasp_clearance)
-        return np.minimum(widths + 2 * clearance, max_opening), 0.5 * (need[:, 1] - need[:, 0])
-    want = np.stack([np.full(len(widths), params.pregrasp_clearance),
-                     np.where(guessed, params.completed_clearance, params.pregrasp_clearance)], axis=1)
-    openings = np.minimum(widths + want.sum(axis=1), max_opening)
-    short = np.maximum(want.sum(axis=1) - (openings - widths), 0.0)
-    spare = np.maximum(want - need, 0.0)
-    total = spare.sum(axis=1)
-    share = np.where(total[:, None] > 0, spare / np.where(total > 0, total, 1.0)[:, None], 0.5)
-    rooms = want - short[:, None] * share
-    return openings, 0.5 * (rooms[:, 1] - rooms[:, 0])
+    return 0.5 * (need[:, 1] - need[:, 0])
 
 
 UNKNOWN_SIMILARITY = 1.0 - np.exp(-1.0)  # mean of exp(-(1 + cos t)) over the half sphere facing the pad

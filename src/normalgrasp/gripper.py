@@ -272,7 +272,7 @@ class Hand:
         (:data:`CHECKED_NAMES`) for contacts ``widths (n,)`` apart and the fingers opened to
         ``openings (n,)``, the contacts' midpoint ``offsets (n,)`` (m, default 0) short of the grasp
         centre along the closing axis (the centre lies that far towards the right pad,
-        :func:`~normalgrasp.contacts.split_rooms`): the palm extended back along the approach by ``approach_distance``, and
+        :func:`~normalgrasp.contacts.centre_offset`): the palm extended back along the approach by ``approach_distance``, and
         each finger (body and pad) swept from its open position in to ``sweep_tolerance`` short
         of its contact, from the fingertips back to the palm. ``margins``: grown by the clearance
         margins, the palm by ``palm_margin`` all round, the fingers by ``finger_margin`` beside (y)
