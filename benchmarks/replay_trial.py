@@ -1,8 +1,9 @@
 """Replay single-view benchmark trials and compare the top grasp with the real object.
 
-    python benchmarks/replay_trial.py GRIPPER OBJECT TRIAL [TRIAL ...] [--config FILE.toml] [--objects DIR]
+    python benchmarks/replay_trial.py GRIPPER OBJECT TRIAL [TRIAL ...] [--mode partial|complete|multiview]
+                                      [--config FILE.toml] [--objects DIR]
 
-For each trial of `normalgrasp sim --mode partial --seed 0` (the same scene, view and grasp),
+For each trial of `normalgrasp sim --mode MODE --seed 0` (the same scene, view and grasp; default partial),
 prints the top grasp (score, contact width, commanded opening, guessed contacts, approach and
 closing axes in the world frame, the centre's height above the table) and how far the real
 object reaches along the closing axis inside the pads' slab (the points of its scanned mesh
@@ -25,6 +26,7 @@ def main(argv=None) -> int:
     parser.add_argument("gripper")
     parser.add_argument("object")
     parser.add_argument("trials", type=int, nargs="+")
+    parser.add_argument("--mode", default="partial", choices=("partial", "complete", "multiview"))
     parser.add_argument("--config", default=None)
     parser.add_argument("--execute", action="store_true", help="execute the grasp and list the contacts after closing")
     parser.add_argument("--objects", default=str(Path(__file__).resolve().parents[1].parent / "shared/data/ycb"))
@@ -40,7 +42,7 @@ def main(argv=None) -> int:
 
     try:
         assets = load_assets(args.objects)
-        config = detector_config("partial", load_config(args.config, gripper=args.gripper))
+        config = detector_config(args.mode, load_config(args.config, gripper=args.gripper))
     except NormalGraspError as exc:
         sys.exit(f"replay_trial: {exc}")
     names = [a.name for a in assets]
@@ -48,7 +50,7 @@ def main(argv=None) -> int:
         sys.exit(f"replay_trial: object '{args.object}' is not in {args.objects}")
     i, g = names.index(args.object), config.gripper
     for t in args.trials:
-        scene, object2world, _, cloud, rng = place_and_sense(assets[i], np.random.SeedSequence([0, i, t]), "partial", config,
+        scene, object2world, _, cloud, rng = place_and_sense(assets[i], np.random.SeedSequence([0, i, t]), args.mode, config,
                                                          SimParams(), SensorParams())
         grasps = plan("normalgrasp", cloud, config, 1, rng)
         if not len(grasps.grasps2world):
