@@ -29,7 +29,6 @@ RUNS = [
     ("partial_no_walls", "partial, default without the guessed sides under a seen outline"),
     ("partial_no_join", "partial, default with parts held through hidden space left background"),
     ("partial_no_tip_margin", "partial, default with the depth search aiming the fingertips 3 mm above the table, not 5"),
-    ("partial_no_finger_first", "partial, default without the test that the pad touches before the finger body"),
     ("partial_thesis", "partial, thesis method (`--config thesis`)"),
     ("partial_thesis_cone", "partial, thesis method + approach cone"),
     ("partial_all", "partial, default + approach cone"),

@@ -79,12 +79,7 @@ class CollisionParams:
     palm_max_occluded : on a single view, the palm (grown by ``palm_margin``) and the path it
     sweeps along the approach must not pass through space hidden behind a seen surface: the
     unseen back of the object may be there. Above this fraction of the swept palm's samples
-    hidden that way, the grasp is rejected (1 disables the check).
-    finger_first : reject a grasp where the surface under a finger body stands out, towards the
-    finger, more than ``finger_first_tolerance`` (m) beyond the surface under its pad
-    (:func:`finger_strikes_first`): the finger body is flush with the pad's face and would
-    strike first, and the pad would close on nothing (a can's rim beyond its recessed lid, a
-    bulge above the pad)."""
+    hidden that way, the grasp is rejected (1 disables the check)."""
 
     max_points: int = 3
     approach_distance: float = 0.10
@@ -99,8 +94,6 @@ class CollisionParams:
     palm_margin: float = 0.005
     finger_margin: float = 0.003
     pad_back_margin: float = 0.003
-    finger_first: bool = True
-    finger_first_tolerance: float = 0.001
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -108,7 +101,7 @@ class CollisionParams:
         if self.max_points < 0:
             raise ConfigError(f"collision.max_points must be >= 0, got {self.max_points}")
         for name in ("approach_distance", "contact_tolerance", "sweep_tolerance", "plane_clearance", "palm_margin",
-                     "finger_margin", "pad_back_margin", "finger_first_tolerance"):
+                     "finger_margin", "pad_back_margin"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"collision.{name} must be >= 0 m, got {getattr(self, name)}")
         if self.approach_axis is not None:
@@ -128,60 +121,6 @@ def within_cone(grasps2world: np.ndarray, params: CollisionParams) -> np.ndarray
     axis = np.asarray(params.approach_axis, dtype=float)
     axis /= np.linalg.norm(axis)
     return grasps2world[:, :3, 2] @ axis >= np.cos(params.approach_cone) - 1e-12
-
-
-def finger_strikes_first(points_world: np.ndarray, grasps2world: np.ndarray, widths: np.ndarray, offsets: np.ndarray,
-                         openings: np.ndarray, gripper, contact_depth: float, min_points: int, tolerance: float,
-                         tree=None) -> np.ndarray:
-    """``(m,)`` True where a finger body would touch the object before its pad.
-
-    Each finger's inner face is its pad (``pad_width`` x ``pad_height`` about the grasp centre's
-    height) and, behind it towards the palm, the finger body (``finger_depth`` wide,
-    ``finger_length`` long), flush with the pad. The points the face sweeps between the open
-    hand and ``contact_depth`` past the pad's contact are split into the two parts, and each
-    part's surface is the mean outward distance of its points within ``contact_depth`` of its
-    outermost (what a flat face pressed there would rest on: the mean, not the outermost point,
-    so that the depth noise of a face seen under both parts cancels). Where the body's surface
-    stands out more than ``tolerance`` beyond the pad's, the body strikes it first and the pad
-    closes on nothing. Both parts need ``min_points`` points to have a surface.
-
-    points_world : (n, 3) the surface points (seen and guessed), m; grasps2world : (m, 4, 4);
-    widths, offsets, openings : (m,) the contacts' distance, the centre's offset towards the
-    right pad and the commanded opening, m; tree : a ``scipy.spatial.cKDTree`` of the points.
-    """
-    from scipy.spatial import cKDTree
-
-    m = len(grasps2world)
-    strikes = np.zeros(m, dtype=bool)
-    if m == 0 or len(points_world) == 0:
-        return strikes
-    tree = cKDTree(points_world) if tree is None else tree
-    ph, pw, fd, L = gripper.pad_height, gripper.pad_width, gripper.finger_depth, gripper.finger_length
-    for i in range(m):
-        R, t = grasps2world[i, :3, :3], grasps2world[i, :3, 3]
-        for sign in (-1.0, 1.0):
-            contact = sign * 0.5 * widths[i] - offsets[i]
-            room = 0.5 * openings[i] - sign * contact  # from the contact out to the open finger's face
-            half = np.array([0.5 * (room + contact_depth), 0.5 * max(pw, fd), 0.5 * (ph + L)])
-            centre = np.array([contact + sign * 0.5 * (room - contact_depth), 0.0, 0.5 * ph - half[2]])
-            near = tree.query_ball_point(t + R @ centre, float(np.linalg.norm(half)) + 1e-6)
-            if len(near) < 2 * min_points:
-                continue
-            p = (points_world[near] - t) @ R
-            d = sign * (p[:, 0] - contact)  # outward, towards the finger, from the pad's contact
-            band = (d >= -contact_depth) & (d <= room)
-            pad = band & (np.abs(p[:, 1]) <= 0.5 * pw) & (np.abs(p[:, 2]) <= 0.5 * ph)
-            body = band & (np.abs(p[:, 1]) <= 0.5 * fd) & (p[:, 2] < -0.5 * ph) & (p[:, 2] >= -0.5 * ph - L)
-            levels = []
-            for part in (pad, body):
-                dp = d[part]
-                if len(dp) < min_points:
-                    break
-                levels.append(np.mean(dp[dp >= dp.max() - contact_depth]))
-            if len(levels) == 2 and levels[1] - levels[0] > tolerance:
-                strikes[i] = True
-                break
-    return strikes
 
 
 def pad_samples(gripper, widths: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .collision import HandCheck, Verdict, finger_strikes_first
+from .collision import HandCheck, Verdict
 from .completion import FreeSpace, angular_pitch, complete
 from .config import DetectorConfig
 from .contacts import (STATUS, Candidates, candidates_from_contacts, close_at_depths, close_fingers, close_one,
@@ -422,22 +422,13 @@ def _collision(scene: Scene, surface: Surface, samples: Samples, cands: Candidat
 
 def _robustness(scene: Scene, surface: Surface, samples: Samples, cands: Candidates, pool: Pool,
                 config: DetectorConfig, report: _Report) -> Pool:
-    size, struck = len(pool), 0
-    if config.collision.finger_first and len(pool):
-        strikes = finger_strikes_first(surface.points_world, pool.grasps2world, cands.widths[pool.index],
-                                       cands.offset[pool.index], cands.openings[pool.index], config.gripper,
-                                       config.contacts.contact_depth, config.contacts.min_contact_points,
-                                       config.collision.finger_first_tolerance)
-        struck = int(strikes.sum())
-        pool = pool.take(np.flatnonzero(~strikes))
     robust, robust_scores, cone = evaluate_robustness(
         surface.points_world, surface.normals_world, surface.guessed, surface.object_ids, samples.grid,
         pool.grasps2world, cands.openings[pool.index], pool.object_ids, config.gripper, config.contacts,
         config.collision, scene.plane, config.robustness, config.seed, samples.points_in_cells)
     if robust_scores is None:
         robust_scores = cands.scores[pool.index]
-    report.stage("robustness", size, int((robust > 0).sum()), perturbations=config.robustness.perturbations,
-                 finger_strikes_first=struck)
+    report.stage("robustness", len(pool), int((robust > 0).sum()), perturbations=config.robustness.perturbations)
     return dataclasses.replace(pool, robustness=robust, robust_scores=robust_scores, friction_cone=cone)
 
 
@@ -465,10 +456,8 @@ def _why_none(checked: Checked, pool: Pool, config: DetectorConfig) -> str:
     """Why no grasp is left after ranking, by the first stage that let none through."""
     if checked.n_free == 0:
         return "collision: every candidate that closed on two contacts hits the table or the cloud"
-    if not len(pool):  # the pool held every collision-free candidate kept: the finger-first test took them all
-        return "collision: on every collision-free candidate a finger body would touch the object before its pad"
-    r = config.robustness
-    if not np.any(pool.robustness >= r.min_robustness):
+    if len(pool):
+        r = config.robustness
         return (f"robustness: no grasp holds under {100 * r.min_robustness:.0f}% of poses {1000 * r.translation:.0f} mm "
                 f"and {np.degrees(r.rotation):.0f} deg off")
     return f"ranking: no grasp scores at least {config.ranking.min_score}"
