@@ -86,6 +86,7 @@ class Hand:
         self.finger_qadr = [model.jnt_qposadr[name(J, f)] for f in FINGERS]
         self.finger_dadr = [model.jnt_dofadr[name(J, f)] for f in FINGERS]
         self.pads = [name(G, p) for p in PADS]
+        self.fingers = [name(G, f) for f in FINGERS]
         self.geoms = np.array([name(G, g) for g in ("palm", *FINGERS, *PADS)])
         self.actuator = name(mujoco.mjtObj.mjOBJ_ACTUATOR, "fingers")
 
@@ -141,11 +142,13 @@ class Hand:
         k = np.argmin(data.contact.dist[hit])
         return float(max(0.0, -data.contact.dist[hit[k]])), int(mine[k]), int(other[k])
 
-    def pads_touching(self, data, others: np.ndarray) -> list:
-        """For each pad, whether it is in contact with any geom id in ``others``."""
+    def pads_touching(self, data, others: np.ndarray, surface: str = "pads") -> list:
+        """For each finger, whether its pad (``surface='pads'``), or its pad or its finger body
+        (``'fingers'``), is in contact with any geom id in ``others``."""
         n = data.ncon
         g1, g2 = data.contact.geom1[:n], data.contact.geom2[:n]
         out = []
-        for pad in self.pads:
-            out.append(bool(np.any(((g1 == pad) & np.isin(g2, others)) | ((g2 == pad) & np.isin(g1, others)))))
+        for pad, finger in zip(self.pads, self.fingers):
+            mine = [pad] if surface == "pads" else [pad, finger]
+            out.append(bool(np.any((np.isin(g1, mine) & np.isin(g2, others)) | (np.isin(g2, mine) & np.isin(g1, others)))))
         return out

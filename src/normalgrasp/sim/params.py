@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from ..errors import ConfigError
 
 CONTACT_RULES = ("strict", "tolerant")
+GRIP_SURFACES = ("pads", "fingers")
 LAYOUTS = ("scattered", "pile", "packed")  # clutter scenes (normalgrasp.sim.clutter.ClutterParams)
 
 
@@ -52,6 +53,9 @@ class SimParams:
         fingers close fails the trial, as a real arm would push or knock the object; 'tolerant':
         only a penetration deeper than ``collision_tolerance`` fails it (the rule of sessions 1-4).
     collision_tolerance : hand-object/table penetration tolerated on approach by the tolerant rule, m.
+    grip_surface : 'pads' (default): a close counts, and a lift holds, only with both pads on the
+        object, the surfaces the detector scores; 'fingers': each finger's pad or the finger body
+        behind it (flush with the pad) will do, as for a hand whose whole inner face grips.
     close_time : time given to the fingers to close, s.
     min_closed_opening : an opening below this after closing is an empty close, m.
     lift_height, lift_speed : lift after closing, m and m/s.
@@ -92,6 +96,7 @@ class SimParams:
     approach_speed: float = 0.2
     contact_rule: str = "strict"
     collision_tolerance: float = 0.001
+    grip_surface: str = "pads"
     close_time: float = 0.8
     min_closed_opening: float = 0.002
     lift_height: float = 0.05
@@ -118,6 +123,8 @@ class SimParams:
             raise ConfigError("sim.hand_solref must be 2 numbers and sim.hand_solimp 3 with 0 < dmin <= dmax < 1")
         if self.contact_rule not in CONTACT_RULES:
             raise ConfigError(f"sim.contact_rule must be one of {', '.join(CONTACT_RULES)}, got {self.contact_rule!r}")
+        if self.grip_surface not in GRIP_SURFACES:
+            raise ConfigError(f"sim.grip_surface must be one of {', '.join(GRIP_SURFACES)}, got {self.grip_surface!r}")
         if self.condim not in (1, 3, 4, 6):
             raise ConfigError(f"sim.condim must be 1, 3, 4 or 6, got {self.condim}")
         if self.success_height > self.lift_height:

@@ -8,7 +8,8 @@ Execution of one grasp ``gripper2world`` with opening ``o``:
    ``strict`` ``contact_rule``, the default), or only a penetration deeper than
    ``collision_tolerance`` (``tolerant``), is a *collision on approach*;
 2. the fingers close with their force limit for ``close_time``; an opening below
-   ``min_closed_opening`` or a pad not touching the object is an *empty close*;
+   ``min_closed_opening`` or a pad not touching the object is an *empty close* (with
+   ``grip_surface = 'fingers'``, a finger touching it with neither its pad nor its body);
 3. the hand lifts ``lift_height`` at ``lift_speed`` and holds still for ``hold_time``;
 4. success: the object's centre of mass ends at least ``success_height`` above its start and
    both pads still touch it; otherwise the trial is a *slip* (this includes an object that turns
@@ -111,7 +112,7 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float, target: int
     closed = hand.opening(data)
     if scene.unstable():
         return outcome(False, "unstable", 0.0, closed, "simulation diverged while closing")
-    pads = np.array([hand.pads_touching(data, scene.geoms_of(j)) for j in range(len(scene.objs))])
+    pads = np.array([hand.pads_touching(data, scene.geoms_of(j), p.grip_surface) for j in range(len(scene.objs))])
     target = int(np.argmax(pads.sum(axis=1) + 0.5 * (np.arange(len(pads)) == target)))  # ties go to target
     body, start = scene.bodies[target], starts[target]
     if closed < p.min_closed_opening or not pads[target].all():
@@ -125,7 +126,7 @@ def execute(scene: Scene, gripper2world: np.ndarray, opening: float, target: int
     if scene.unstable():
         return outcome(False, "unstable", 0.0, hand.opening(data), "simulation diverged while lifting or holding")
     lift = float(data.xipos[body][2] - start[2])
-    held = all(hand.pads_touching(data, scene.geoms_of(target)))
+    held = all(hand.pads_touching(data, scene.geoms_of(target), p.grip_surface))
     ok = held and lift >= p.success_height
     return outcome(ok, None if ok else "slip", lift, hand.opening(data))
 
