@@ -369,3 +369,23 @@ def test_the_unseen_objects_load_as_their_primitives_with_their_masses(tmp_path)
     handle, head = collision_parts(hammer)
     assert handle.volume == pytest.approx(np.pi * 0.014 ** 2 * 0.26, rel=0.02)  # 24 sides: 1.1% short of the circle
     assert head.volume == pytest.approx(0.026 * 0.11 * 0.03, rel=1e-6)
+
+
+@pytest.mark.parametrize("surface, success", [("pads", False), ("fingers", True)])
+def test_a_box_held_by_the_finger_bodies_alone_counts_only_when_the_whole_finger_grips(surface, success):
+    # a side grasp of a box 30 mm deep whose pads (the fingertips) reach 3 mm past its far face:
+    # the finger bodies behind them close on the box, the pads on nothing (the palm stays 14 mm
+    # short of the near face). The default rule ('pads', the surfaces the detector scores) calls
+    # it an empty close; 'fingers' (a hand whose whole inner face grips) lifts the box
+    g, extents = GripperGeometry(), (0.05, 0.03, 0.10)
+    scene = scene_with_box(extents=extents, params=SimParams(grip_surface=surface))
+    centre_y = scene.objects2world()[0][1, 3] + 0.5 * extents[1] + 0.5 * g.pad_height + 0.003
+    out = execute(scene, grasp((0, centre_y, 0.04), *SIDE), opening=0.07)
+    assert out.success is success, out
+    if not success:
+        assert out.reason == "empty close"
+
+
+def test_the_grip_surface_is_checked():
+    with pytest.raises(ConfigError, match="grip_surface must be one of pads, fingers, got 'palm'"):
+        SimParams(grip_surface="palm")
