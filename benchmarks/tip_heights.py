@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from normalgrasp.collision import CollisionParams, lowest_corners
-from normalgrasp.gripper import GripperGeometry, Hand
+from normalgrasp.errors import ConfigError
+from normalgrasp.gripper import Hand, gripper_from_dict
 from normalgrasp.preprocess import Plane
 
 BINS_MM = (0.0, 3.5, 4.5, 5.5, 7.5, 10.0, np.inf)
@@ -40,10 +41,9 @@ def main(argv=None) -> int:
         file = path / "results.json" if path.is_dir() else path
         try:
             run = json.loads(file.read_text())
-            fields = run["meta"]["detector"]["gripper"]
-            gripper = GripperGeometry(**{k: v for k, v in fields.items() if k in GripperGeometry.__dataclass_fields__})
+            gripper = gripper_from_dict(run["meta"]["detector"]["gripper"], f"{file}: meta.detector.gripper")
             trials = run["trials"]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, ValueError, KeyError, TypeError, ConfigError) as exc:
             print(f"tip_heights: {file}: not a single-object results.json ({exc})", file=sys.stderr)
             return 2
         rows = []

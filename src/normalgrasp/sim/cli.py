@@ -129,8 +129,8 @@ def _params(args):
     mm, deg = args.pose_noise
     if not (0 <= mm <= 50 and 0 <= deg <= 30):
         raise InputError(f"--pose-noise must be 0-50 mm and 0-30 degrees, got {mm:g} {deg:g}")
-    return SimParams(contact_rule=args.contact_rule, grip_surface=args.grip_surface, pose_noise=mm / 1000, angle_noise=math.radians(deg),
-                     **HAND_CONTACTS[args.contacts])
+    return SimParams(contact_rule=args.contact_rule, grip_surface=args.grip_surface, pose_noise=mm / 1000,
+                     angle_noise=math.radians(deg), **HAND_CONTACTS[args.contacts])
 
 
 def _clutter(args, objects, only, config, progress) -> int:

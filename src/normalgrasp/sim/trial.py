@@ -12,7 +12,7 @@ Execution of one grasp ``gripper2world`` with opening ``o``:
    ``grip_surface = 'fingers'``, a finger touching it with neither its pad nor its body);
 3. the hand lifts ``lift_height`` at ``lift_speed`` and holds still for ``hold_time``;
 4. success: the object's centre of mass ends at least ``success_height`` above its start and
-   both pads still touch it; otherwise the trial is a *slip* (this includes an object that turns
+   both pads (with ``'fingers'``: both fingers) still touch it; otherwise the trial is a *slip* (this includes an object that turns
    in the grasp until its centre of mass is lower).
 
 With several objects (clutter, :mod:`.clutter`) "the object" is the grasp's target: the object
