@@ -1,7 +1,7 @@
 """Replay single-view benchmark trials and compare the top grasp with the real object.
 
     python benchmarks/replay_trial.py GRIPPER OBJECT TRIAL [TRIAL ...] [--mode partial|complete|multiview]
-                                      [--config FILE.toml] [--objects DIR]
+                                      [--config FILE.toml] [--objects DIR] [--collision-parts vhacd|coacd]
 
 For each trial of `normalgrasp sim --mode MODE --seed 0` (the same scene, view and grasp; default partial),
 prints the top grasp (score, contact width, commanded opening, guessed contacts, approach and
@@ -28,6 +28,8 @@ def main(argv=None) -> int:
     parser.add_argument("trials", type=int, nargs="+")
     parser.add_argument("--mode", default="partial", choices=("partial", "complete", "multiview"))
     parser.add_argument("--config", default=None)
+    parser.add_argument("--collision-parts", default="vhacd", choices=("vhacd", "coacd"),
+                        help="the objects' collision parts, as `normalgrasp sim --collision-parts` (default vhacd)")
     parser.add_argument("--execute", action="store_true", help="execute the grasp and list the contacts after closing")
     parser.add_argument("--objects", default=str(Path(__file__).resolve().parents[1].parent / "shared/data/ycb"))
     args = parser.parse_args(argv)
@@ -41,7 +43,8 @@ def main(argv=None) -> int:
     from normalgrasp.sim.trial import detector_config, execute, place_and_sense, plan
 
     try:
-        assets = load_assets(args.objects)
+        params = SimParams(collision_parts=args.collision_parts)
+        assets = load_assets(args.objects, params=params)
         config = detector_config(args.mode, load_config(args.config, gripper=args.gripper))
     except NormalGraspError as exc:
         sys.exit(f"replay_trial: {exc}")
@@ -51,7 +54,7 @@ def main(argv=None) -> int:
     i, g = names.index(args.object), config.gripper
     for t in args.trials:
         scene, object2world, _, cloud, rng = place_and_sense(assets[i], np.random.SeedSequence([0, i, t]), args.mode, config,
-                                                         SimParams(), SensorParams())
+                                                         params, SensorParams())
         grasps = plan("normalgrasp", cloud, config, 1, rng)
         if not len(grasps.grasps2world):
             print(f"trial {t}: no grasp ({grasps.reason})")

@@ -147,6 +147,43 @@ def test_vhacd_parts_are_split_on_o_lines(tmp_path):
     np.testing.assert_allclose(parts[1].mean(axis=0), [2, 0, 0])
 
 
+def test_coacd_keeps_a_cups_thin_wall_thin_and_is_cached(tmp_path, monkeypatch):
+    coacd = pytest.importorskip("coacd", reason="the sim extra (coacd) is not installed")
+    from normalgrasp.sim.scene import _solid_hull, coacd_parts
+
+    monkeypatch.setenv("NORMALGRASP_CACHE", str(tmp_path))
+    radius, height, wall = 0.05, 0.04, 0.004  # m; a cup with a 4 mm wall and floor
+    cup = trimesh.creation.revolve(np.array([[0, 0], [radius, 0], [radius, height], [radius - wall, height],
+                                             [radius - wall, wall], [0, wall]]), sections=32)
+    hulls = [_solid_hull(p) for p in coacd_parts(cup, b"cup")]
+    inside = np.array([[0.0, 0.0, 0.02], [0.03, 0.0, 0.03]])  # in the cup's empty inside
+    assert not any(h.contains(inside).any() for h in hulls)
+    assert sum(h.volume for h in hulls) < 1.1 * cup.volume  # one hull: 4.2 times the cup
+    assert _solid_hull(cup.vertices).volume > 4 * cup.volume
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("decomposed again instead of read from the cache")
+
+    monkeypatch.setattr(coacd, "run_coacd", refuse)
+    again = coacd_parts(cup, b"cup")
+    assert len(again) == len(hulls) and all(p.shape[1] == 3 for p in again)
+    assert SimParams(collision_parts="coacd").collision_parts == "coacd"
+    with pytest.raises(ConfigError, match="collision_parts must be one of vhacd, coacd, got 'hull'"):
+        SimParams(collision_parts="hull")
+
+
+def test_an_object_settled_through_the_table_is_told_apart():
+    from normalgrasp.sim.trial import fell_through
+
+    box = box_object(BOX, 0.3)  # its lowest point at z = 0 in its own frame
+    pose = np.eye(4)
+    assert not fell_through(box, pose)
+    pose[2, 3] = -0.002  # resting 2 mm into the soft table: still on it
+    assert not fell_through(box, pose)
+    pose[2, 3] = -0.5
+    assert fell_through(box, pose)
+
+
 def write_box_objects(root: Path) -> Path:
     """Two box objects in the YCB folder layout (render PLY, one-part V-HACD OBJ, MANIFEST)."""
     rows = ["name,mass_kg_approx"]

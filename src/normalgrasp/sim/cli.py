@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ConfigError, InputError, require
-from .params import CONTACT_RULES, GRIP_SURFACES, LAYOUTS, SimParams
+from .params import COLLISION_PARTS, CONTACT_RULES, GRIP_SURFACES, LAYOUTS, SimParams
 from .sensor import SURFACES, SensorParams
 
 DEFAULT_OBJECTS = Path("..") / "shared" / "data" / "ycb"
@@ -59,6 +59,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--grip-surface", choices=GRIP_SURFACES, default=SimParams.grip_surface,
                         help="pads: a close counts, and a lift holds, only with both pads on the object (default); "
                              "fingers: each finger's pad or the finger body behind it will do")
+    parser.add_argument("--collision-parts", choices=COLLISION_PARTS, default=SimParams.collision_parts,
+                        help="the objects' convex collision parts: vhacd, the shipped textured_vhacd.obj (default); "
+                             "coacd, a CoACD decomposition of the scanned mesh, which keeps thin walls thin, for "
+                             "objects whose shipped parts fill more than 1.5 times their volume (minutes per "
+                             "object, once: cached)")
     parser.add_argument("--pose-noise", type=float, nargs=2, metavar=("MM", "DEG"), default=(0.0, 0.0),
                         help="execution error: every executed grasp is moved by a Gaussian error of MM (standard "
                              "deviation per axis, mm) and turned by one of DEG (per axis, degrees), as by a real "
@@ -129,7 +134,8 @@ def _params(args):
     mm, deg = args.pose_noise
     if not (0 <= mm <= 50 and 0 <= deg <= 30):
         raise InputError(f"--pose-noise must be 0-50 mm and 0-30 degrees, got {mm:g} {deg:g}")
-    return SimParams(contact_rule=args.contact_rule, grip_surface=args.grip_surface, pose_noise=mm / 1000,
+    return SimParams(contact_rule=args.contact_rule, grip_surface=args.grip_surface,
+                     collision_parts=args.collision_parts, pose_noise=mm / 1000,
                      angle_noise=math.radians(deg), **HAND_CONTACTS[args.contacts])
 
 

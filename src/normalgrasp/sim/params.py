@@ -14,6 +14,7 @@ from ..errors import ConfigError
 
 CONTACT_RULES = ("strict", "tolerant")
 GRIP_SURFACES = ("pads", "fingers")
+COLLISION_PARTS = ("vhacd", "coacd")
 LAYOUTS = ("scattered", "pile", "packed")  # clutter scenes (normalgrasp.sim.clutter.ClutterParams)
 
 
@@ -56,6 +57,10 @@ class SimParams:
     grip_surface : 'pads' (default): a close counts, and a lift holds, only with both pads on the
         object, the surfaces the detector scores; 'fingers': each finger's pad or the finger body
         behind it (flush with the pad) will do, as for a hand whose whole inner face grips.
+    collision_parts : the object's convex collision parts: 'vhacd' (default), the shipped
+        ``textured_vhacd.obj``; 'coacd', a CoACD decomposition of the scanned mesh for an object
+        whose shipped parts fill more than 1.5 times its volume (thin walls filled in: the
+        bowl's, the plate's), the shipped parts for the others.
     close_time : time given to the fingers to close, s.
     min_closed_opening : an opening below this after closing is an empty close, m.
     lift_height, lift_speed : lift after closing, m and m/s.
@@ -97,6 +102,7 @@ class SimParams:
     contact_rule: str = "strict"
     collision_tolerance: float = 0.001
     grip_surface: str = "pads"
+    collision_parts: str = "vhacd"
     close_time: float = 0.8
     min_closed_opening: float = 0.002
     lift_height: float = 0.05
@@ -125,6 +131,8 @@ class SimParams:
             raise ConfigError(f"sim.contact_rule must be one of {', '.join(CONTACT_RULES)}, got {self.contact_rule!r}")
         if self.grip_surface not in GRIP_SURFACES:
             raise ConfigError(f"sim.grip_surface must be one of {', '.join(GRIP_SURFACES)}, got {self.grip_surface!r}")
+        if self.collision_parts not in COLLISION_PARTS:
+            raise ConfigError(f"sim.collision_parts must be one of {', '.join(COLLISION_PARTS)}, got {self.collision_parts!r}")
         if self.condim not in (1, 3, 4, 6):
             raise ConfigError(f"sim.condim must be 1, 3, 4 or 6, got {self.condim}")
         if self.success_height > self.lift_height:

@@ -3,14 +3,18 @@ poses and settled.
 
 World frame: z up, the table's top face is the plane z = 0. An object's body frame is its
 mesh file's frame, so ``object2world`` maps the render mesh's vertices to the world.
-Each ``o convex_N`` part of the V-HACD OBJ becomes its own mesh geom (MuJoCo collides a mesh
-geom as its convex hull). The object's mass is the MANIFEST ``mass_kg_approx`` or, when absent,
+Each convex part becomes its own mesh geom (MuJoCo collides a mesh geom as its convex hull):
+the ``o convex_N`` groups of the shipped V-HACD OBJ (``collision_parts='vhacd'``, the default) or
+a CoACD decomposition of the render mesh (``'coacd'``), which keeps thin walls thin. The object's mass is the MANIFEST ``mass_kg_approx`` or, when absent,
 ``default_density`` times the render mesh volume; MuJoCo's inertia is scaled to that mass.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import os
+import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -27,6 +31,9 @@ PLACE_RANGE = 0.05  # object centre drawn uniformly in [-0.05, 0.05]^2 m around 
 DROP_HEIGHT = 0.005  # the lowest point starts this high above the table, m
 REMOVED_PARK = (0.0, 0.0, -1.0)  # m; removed objects float here, below the table, without contacts
 MIN_PART_VOLUME = 1e-9  # m^3; smaller V-HACD parts are dropped (degenerate hulls)
+COACD_THRESHOLD = 0.01  # CoACD's concavity bound, a share of the mesh's bounding-box diagonal (its default 0.05)
+COACD_SEED = 0
+COACD_FILLED = 1.5  # 'coacd' re-decomposes an object whose shipped parts fill more than this times its scanned volume
 STANDING_MIN_PROBABILITY = 0.02  # a standing pose is the tallest stable pose at least this probable
 
 
@@ -82,14 +89,70 @@ def read_vhacd_parts(path) -> list:
     return [np.asarray(p) for p in parts if len(p) >= 4]
 
 
+def cache_dir() -> Path:
+    """Where derived data is cached: ``$NORMALGRASP_CACHE``, else ``$XDG_CACHE_HOME/normalgrasp``,
+    else ``~/.cache/normalgrasp``."""
+    if os.environ.get("NORMALGRASP_CACHE"):
+        return Path(os.environ["NORMALGRASP_CACHE"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "normalgrasp"
+
+
+def coacd_parts(render, source: bytes) -> list:
+    """Vertex arrays of the convex parts of CoACD's decomposition of ``render`` (object frame,
+    metres), cached under :func:`cache_dir` by the hash of ``source`` (the mesh file's bytes),
+    the CoACD version and its settings. CoACD cuts along concave features, so a bowl's or a
+    plate's 3 mm wall stays a wall; V-HACD's parts fill them to 3.1 and 3.4 times the scanned
+    volume (``benchmarks/hull_gap.py``). About a minute per shared object, once."""
+    coacd = require("coacd", "sim")
+    version = getattr(coacd, "__version__", "unknown")
+    # CoACD remeshes a mesh it finds not manifold on a 50-cell grid (5 mm cells across the
+    # plate, which thickens its 1-3 mm wall to 4 times its volume); a watertight one is cut as is
+    preprocess = "off" if render.is_watertight else "auto"
+    key = hashlib.sha256(source + f"coacd {version} {COACD_THRESHOLD} {COACD_SEED} {preprocess}".encode()).hexdigest()[:24]
+    path = cache_dir() / "coacd" / f"{key}.npz"
+    if path.is_file():
+        with np.load(path, allow_pickle=False) as z:
+            return np.split(z["vertices"], np.cumsum(z["counts"])[:-1])
+    if hasattr(coacd, "set_log_level"):
+        coacd.set_log_level("error")
+    mesh = coacd.Mesh(np.asarray(render.vertices, dtype=float), np.asarray(render.faces, dtype=np.int64))
+    found = coacd.run_coacd(mesh, threshold=COACD_THRESHOLD, seed=COACD_SEED, preprocess_mode=preprocess)
+    parts = [np.asarray(v, dtype=float) for v, _ in found]
+    parts = [p for p in parts if len(p) >= 4]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, vertices=np.concatenate(parts), counts=np.array([len(p) for p in parts]))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return parts
+
+
+def filled_walls(parts, render) -> bool:
+    """True when the convex ``parts`` fill more than :data:`COACD_FILLED` times the volume of
+    the watertight ``render`` mesh: thin walls filled in (the shared bowl 3.2, the plate 3.5;
+    every other shared object 0.98-1.42, the mug's handle and inside the most)."""
+    if not render.is_watertight:
+        return False
+    hulls = [h for h in map(_solid_hull, parts) if h is not None]
+    return sum(h.volume for h in hulls) > COACD_FILLED * abs(render.volume)
+
+
 def load_object(folder, params: SimParams = SimParams(), masses: "dict | None" = None) -> ObjectAsset:
-    """An :class:`ObjectAsset` from a YCB folder with ``nontextured.ply`` and ``textured_vhacd.obj``."""
+    """An :class:`ObjectAsset` from a YCB folder with ``nontextured.ply`` and ``textured_vhacd.obj``;
+    its collision parts are the OBJ's or, with ``params.collision_parts == 'coacd'`` and the
+    OBJ's parts filling its thin walls (:func:`filled_walls`), CoACD's."""
     trimesh = require("trimesh", "sim")
     folder = Path(folder)
     render = trimesh.load(folder / "nontextured.ply", process=False)
     parts = read_vhacd_parts(folder / "textured_vhacd.obj")
     if not parts:
         raise InputError(f"{folder / 'textured_vhacd.obj'}: no convex part with at least 4 vertices")
+    if params.collision_parts == "coacd" and filled_walls(parts, render):
+        parts = coacd_parts(render, (folder / "nontextured.ply").read_bytes())
     masses = read_masses(folder.parent) if masses is None else masses
     if folder.name in masses:
         mass, source = masses[folder.name], "MANIFEST mass_kg_approx"

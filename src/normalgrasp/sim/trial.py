@@ -20,7 +20,9 @@ the pads touch after closing (both pads, else one), or the intended one when the
 collisions on approach count with every object.
 
 When MuJoCo reports a diverging state (NaN or huge velocities; it then resets the data), the
-grasp fails as *unstable*: a failure of the simulation, reported apart from the four above.
+grasp fails as *unstable*: a failure of the simulation, reported apart from the four above; so
+does a trial whose dropped object settles through the table (a thin collision part tunnelling),
+before any planning.
 
 A trial with no grasp from the planner fails as *no grasp*.
 """
@@ -148,6 +150,16 @@ def place_and_sense(obj: ObjectAsset, seed, mode: str, config: DetectorConfig, p
     return scene, object2world, camera2world, cloud, rng
 
 
+FELL_THROUGH = 0.005  # m; a settled object whose lowest point is this far below the table top went through it
+
+
+def fell_through(obj: ObjectAsset, object2world: np.ndarray) -> bool:
+    """True when ``obj`` settled with its lowest point more than :data:`FELL_THROUGH` below the
+    table top: a thin collision part tunnelled through the table, a failure of the simulation."""
+    vertices = np.asarray(obj.render.vertices)
+    return float(np.min(vertices @ object2world[:3, :3].T[:, 2] + object2world[2, 3])) < -FELL_THROUGH
+
+
 def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "normalgrasp", attempts: int = 1,
               params: SimParams = SimParams(), sensor: SensorParams = SensorParams(),
               config: "DetectorConfig | None" = None) -> dict:
@@ -162,14 +174,19 @@ def run_trial(obj: ObjectAsset, seed, mode: str = "partial", planner: str = "nor
     t0 = time.perf_counter()
     config = detector_config(mode, config)
     scene, object2world, camera2world, cloud, rng = place_and_sense(obj, seed, mode, config, params, sensor)
-    grasps = plan(planner, cloud, config, attempts, rng)
     record = {
         "object": obj.name, "mode": mode, "planner": planner, "success": False, "reason": "no grasp",
-        "score": None, "band": None, "planner_reason": grasps.reason, "planning_seconds": round(grasps.seconds, 4),
+        "score": None, "band": None, "planner_reason": None, "planning_seconds": 0.0,
         "points": int(len(cloud.points_camera)), "object_points": int(cloud.object_mask.sum()),
         "object2world": np.round(object2world, 6).tolist(), "camera2world": np.round(camera2world, 6).tolist(),
         "attempts": [],
     }
+    if fell_through(obj, object2world):  # nothing to plan on: the simulation failed
+        record.update(reason="unstable", planner_reason="the object fell through the table while settling",
+                      seconds=round(time.perf_counter() - t0, 3))
+        return record
+    grasps = plan(planner, cloud, config, attempts, rng)
+    record.update(planner_reason=grasps.reason, planning_seconds=round(grasps.seconds, 4))
     confidences = plan_confidences(planner, grasps, config.gripper.max_opening)
     errors = execution_errors(seed, params, attempts)
     for r in range(min(attempts, len(grasps))):
