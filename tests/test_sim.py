@@ -184,6 +184,24 @@ def test_an_object_settled_through_the_table_is_told_apart():
     assert fell_through(box, pose)
 
 
+def test_many_parts_on_the_table_rest_on_it_and_an_overflowing_arena_is_unstable(monkeypatch):
+    import normalgrasp.sim.scene as scene_module
+
+    mujoco.set_mju_user_warning(lambda message: None)
+    tile = trimesh.creation.box(extents=(0.005, 0.005, 0.005)).vertices + [0, 0, 0.0025]
+    parts = [tile + [0.005 * i, 0.005 * j, 0] for i in range(8) for j in range(8)]  # a 4 cm slab in 64 parts
+    slab = trimesh.creation.box(extents=(0.04, 0.04, 0.005))
+    slab.apply_translation([0.0175, 0.0175, 0.0025])
+    tiles = scene_module.ObjectAsset("tiles", slab, parts, 0.1, "given")
+    rest, params = np.eye(4), SimParams(settle_time=0.1)
+    rest[2, 3] = 0.0005
+    scene = Scene(tiles, GripperGeometry(), params)
+    assert abs(scene.drop(rest)[2, 3]) < 0.001 and not scene.unstable()
+    monkeypatch.setattr(scene_module, "ARENA", "4M")  # too small for the parts' contacts: MuJoCo drops them
+    scene = Scene(tiles, GripperGeometry(), params)
+    assert scene.drop(rest)[2, 3] < -0.01 and scene.unstable()
+
+
 def write_box_objects(root: Path) -> Path:
     """Two box objects in the YCB folder layout (render PLY, one-part V-HACD OBJ, MANIFEST)."""
     rows = ["name,mass_kg_approx"]

@@ -34,6 +34,7 @@ MIN_PART_VOLUME = 1e-9  # m^3; smaller V-HACD parts are dropped (degenerate hull
 COACD_THRESHOLD = 0.01  # CoACD's concavity bound, a share of the mesh's bounding-box diagonal (its default 0.05)
 COACD_SEED = 0
 COACD_FILLED = 1.5  # 'coacd' re-decomposes an object whose shipped parts fill more than this times its scanned volume
+ARENA = "256M"  # MuJoCo's arena for contacts and constraints (the default overflows when hundreds of CoACD parts touch the table)
 STANDING_MIN_PROBABILITY = 0.02  # a standing pose is the tallest stable pose at least this probable
 
 
@@ -317,9 +318,11 @@ class Scene:
         return np.array([self.object2world(j) for j in range(len(self.objs))])
 
     def unstable(self) -> bool:
-        """True when MuJoCo flagged a NaN/inf/huge state since the last reset (it then resets the data)."""
+        """True when MuJoCo flagged a NaN/inf/huge state since the last reset (it then resets the
+        data), or ran out of arena for contacts or constraints (it then drops them)."""
         w = self._mujoco.mjtWarning
-        return any(self.data.warning[k].number > 0 for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC))
+        return any(self.data.warning[k].number > 0 for k in (w.mjWARN_BADQPOS, w.mjWARN_BADQVEL, w.mjWARN_BADQACC,
+                                                              w.mjWARN_CONTACTFULL, w.mjWARN_CNSTRFULL))
 
     def steps(self, seconds: float) -> int:
         """Time steps in ``seconds`` (at least one)."""
@@ -425,6 +428,7 @@ def scene_xml(objects, gripper: GripperGeometry, params: SimParams, walls=()) ->
                 f'{p.rolling_friction}" rgba="0.6 0.6 0.6 0.3"/>' for i, (c, half) in enumerate(walls)]
     return f"""<mujoco model="normalgrasp-sim">
 <compiler angle="radian" autolimits="true"/>
+<size memory="{ARENA}"/>
 <option timestep="{p.timestep}" integrator="{p.integrator}" solver="{p.solver}" iterations="{p.iterations}"
  cone="{p.cone}" impratio="{p.impratio}" noslip_iterations="{p.noslip_iterations}" gravity="0 0 -9.81"><flag multiccd="enable"/></option>
 <asset>{''.join(assets)}</asset>
