@@ -167,6 +167,11 @@ def test_coacd_keeps_a_cups_thin_wall_thin_and_is_cached(tmp_path, monkeypatch):
     monkeypatch.setattr(coacd, "run_coacd", refuse)
     again = coacd_parts(cup, b"cup")
     assert len(again) == len(hulls) and all(p.shape[1] == 3 for p in again)
+    monkeypatch.undo()
+    monkeypatch.setenv("NORMALGRASP_CACHE", str(tmp_path))
+    for cached in (tmp_path / "coacd").glob("*.npz"):
+        cached.write_bytes(b"not a zip file")  # a damaged cache is decomposed again
+    assert len(coacd_parts(cup, b"cup")) == len(hulls)
     assert SimParams(collision_parts="coacd").collision_parts == "coacd"
     with pytest.raises(ConfigError, match="collision_parts must be one of vhacd, coacd, got 'hull'"):
         SimParams(collision_parts="hull")

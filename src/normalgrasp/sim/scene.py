@@ -15,6 +15,7 @@ import csv
 import hashlib
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -112,8 +113,13 @@ def coacd_parts(render, source: bytes) -> list:
     key = hashlib.sha256(source + f"coacd {version} {COACD_THRESHOLD} {COACD_SEED} {preprocess}".encode()).hexdigest()[:24]
     path = cache_dir() / "coacd" / f"{key}.npz"
     if path.is_file():
-        with np.load(path, allow_pickle=False) as z:
-            return np.split(z["vertices"], np.cumsum(z["counts"])[:-1])
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                vertices, counts = np.asarray(z["vertices"], dtype=float), np.asarray(z["counts"], dtype=np.int64)
+            if vertices.ndim == 2 and vertices.shape[1] == 3 and counts.min() >= 4 and counts.sum() == len(vertices):
+                return np.split(vertices, np.cumsum(counts)[:-1])
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+            pass  # a damaged cache file is decomposed again and replaced
     if hasattr(coacd, "set_log_level"):
         coacd.set_log_level("error")
     mesh = coacd.Mesh(np.asarray(render.vertices, dtype=float), np.asarray(render.faces, dtype=np.int64))
