@@ -207,6 +207,29 @@ def test_many_parts_on_the_table_rest_on_it_and_an_overflowing_arena_is_unstable
     assert scene.drop(rest)[2, 3] < -0.01 and scene.unstable()
 
 
+def test_only_an_object_whose_shipped_parts_fill_its_walls_is_decomposed_again(tmp_path, monkeypatch):
+    pytest.importorskip("coacd", reason="the sim extra (coacd) is not installed")
+    from normalgrasp.sim.scene import collision_parts, load_object
+
+    monkeypatch.setenv("NORMALGRASP_CACHE", str(tmp_path / "cache"))
+    objects = write_box_objects(tmp_path / "objects")
+    cup = trimesh.creation.revolve(np.array([[0, 0], [0.04, 0], [0.04, 0.05], [0.036, 0.05], [0.036, 0.004],
+                                             [0, 0.004]]), sections=32)
+    folder = objects / "cup"
+    folder.mkdir()
+    cup.export(folder / "nontextured.ply")
+    hull = cup.convex_hull  # one part that fills the cup: 4 times its volume, as V-HACD fills a bowl
+    (folder / "textured_vhacd.obj").write_text("o convex_0\n" + "".join(f"v {x} {y} {z}\n" for x, y, z in hull.vertices))
+    coacd = SimParams(collision_parts="coacd")
+    shipped, again = load_object(folder), load_object(folder, coacd)
+    assert (shipped.parts_source, len(shipped.parts)) == ("V-HACD", 1)
+    assert again.parts_source == "CoACD" and len(again.parts) > 1
+    inside = np.array([[0.0, 0.0, 0.03]])
+    assert not any(h.contains(inside)[0] for h in collision_parts(again))
+    box = load_object(objects / "box_a", coacd)  # its one part is the box itself: kept
+    assert (box.parts_source, len(box.parts)) == ("V-HACD", 1)
+
+
 def write_box_objects(root: Path) -> Path:
     """Two box objects in the YCB folder layout (render PLY, one-part V-HACD OBJ, MANIFEST)."""
     rows = ["name,mass_kg_approx"]

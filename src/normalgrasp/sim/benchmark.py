@@ -115,7 +115,8 @@ def run_episodes(objects_dir, tasks, episode, crashed, *, planner: str, workers:
         "version": __version__, "detector_fingerprint": pipeline.detector_fingerprint(), "objects_dir": str(objects_dir),
         "mode": mode, "planner": planner, **run, "seed": seed, "workers": workers, "engine": engine,
         "seconds": round(time.perf_counter() - t0, 2),
-        "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts)} for o in assets},
+        "objects": {o.name: {"mass_kg": o.mass, "mass_source": o.mass_source, "convex_parts": len(o.parts),
+                             "parts_source": o.parts_source} for o in assets},
         **(tables or {}), "physics": params.to_dict(), "sensor": _plain(sensor), "detector": config.to_dict(),
     }
     return assets, records, meta
@@ -384,7 +385,8 @@ def parameter_markdown(meta: dict, tables=("physics", "sensor")) -> list:
         lines += ["", f"## {titles[key]}", "", "| parameter | value |", "|---|---|"]
         lines += [f"| {k} | {v} |" for k, v in meta[key].items()]
     lines += ["", "## Objects", "", "| object | mass kg | mass source | convex parts |", "|---|---|---|---|"]
-    lines += [f"| {k} | {v['mass_kg']:.4g} | {v['mass_source']} | {v['convex_parts']} |" for k, v in meta["objects"].items()]
+    lines += [f"| {k} | {v['mass_kg']:.4g} | {v['mass_source']} | {v['convex_parts']} ({v.get('parts_source', 'V-HACD')}) |"
+              for k, v in meta["objects"].items()]
     lines += ["", f"Gripper: {json.dumps(meta['detector']['gripper'])}", ""]
     return lines
 

@@ -48,6 +48,7 @@ class ObjectAsset:
     parts: list  # (n_i, 3) float vertex arrays, one per convex part
     mass: float
     mass_source: str
+    parts_source: str = "given"  # 'V-HACD' (the shipped OBJ) or 'CoACD' (the scanned mesh re-decomposed)
 
 
 def list_objects(objects_dir) -> list:
@@ -155,17 +156,17 @@ def load_object(folder, params: SimParams = SimParams(), masses: "dict | None" =
     trimesh = require("trimesh", "sim")
     folder = Path(folder)
     render = trimesh.load(folder / "nontextured.ply", process=False)
-    parts = read_vhacd_parts(folder / "textured_vhacd.obj")
+    parts, parts_source = read_vhacd_parts(folder / "textured_vhacd.obj"), "V-HACD"
     if not parts:
         raise InputError(f"{folder / 'textured_vhacd.obj'}: no convex part with at least 4 vertices")
     if params.collision_parts == "coacd" and filled_walls(parts, render):
-        parts = coacd_parts(render, (folder / "nontextured.ply").read_bytes())
+        parts, parts_source = coacd_parts(render, (folder / "nontextured.ply").read_bytes()), "CoACD"
     masses = read_masses(folder.parent) if masses is None else masses
     if folder.name in masses:
         mass, source = masses[folder.name], "MANIFEST mass_kg_approx"
     else:
         mass, source = params.default_density * abs(render.convex_hull.volume), f"{params.default_density} kg/m^3 x hull volume"
-    return ObjectAsset(folder.name, render, parts, float(mass), source)
+    return ObjectAsset(folder.name, render, parts, float(mass), source, parts_source)
 
 
 def _solid_hull(verts):
