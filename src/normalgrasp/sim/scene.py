@@ -5,8 +5,9 @@ World frame: z up, the table's top face is the plane z = 0. An object's body fra
 mesh file's frame, so ``object2world`` maps the render mesh's vertices to the world.
 Each convex part becomes its own mesh geom (MuJoCo collides a mesh geom as its convex hull):
 the ``o convex_N`` groups of the shipped V-HACD OBJ (``collision_parts='vhacd'``, the default) or
-a CoACD decomposition of the render mesh (``'coacd'``), which keeps thin walls thin. The object's mass is the MANIFEST ``mass_kg_approx`` or, when absent,
-``default_density`` times the render mesh volume; MuJoCo's inertia is scaled to that mass.
+a CoACD decomposition of the render mesh (``'coacd'``), which keeps thin walls thin. The
+object's mass is the MANIFEST ``mass_kg_approx`` or, when absent, ``default_density`` times the
+render mesh volume; MuJoCo's inertia is scaled to that mass.
 """
 
 from __future__ import annotations
@@ -104,8 +105,8 @@ def coacd_parts(render, source: bytes) -> list:
     """Vertex arrays of the convex parts of CoACD's decomposition of ``render`` (object frame,
     metres), cached under :func:`cache_dir` by the hash of ``source`` (the mesh file's bytes),
     the CoACD version and its settings. CoACD cuts along concave features, so a bowl's or a
-    plate's 3 mm wall stays a wall; V-HACD's parts fill them to 3.1 and 3.4 times the scanned
-    volume (``benchmarks/hull_gap.py``). About a minute per shared object, once."""
+    plate's 1-3 mm wall stays a wall; V-HACD's parts fill them to 3.1 and 3.4 times the scanned
+    volume (``benchmarks/hull_gap.py``). One to two minutes per shared object, once."""
     coacd = require("coacd", "sim")
     version = getattr(coacd, "__version__", "unknown")
     # CoACD remeshes a mesh it finds not manifold on a 50-cell grid (5 mm cells across the
@@ -127,6 +128,8 @@ def coacd_parts(render, source: bytes) -> list:
     found = coacd.run_coacd(mesh, threshold=COACD_THRESHOLD, seed=COACD_SEED, preprocess_mode=preprocess)
     parts = [np.asarray(v, dtype=float) for v, _ in found]
     parts = [p for p in parts if len(p) >= 4]
+    if not parts:
+        raise InputError("CoACD found no convex part with at least 4 vertices in the scanned mesh")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
     try:
