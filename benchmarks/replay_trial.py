@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from normalgrasp.sim.params import COLLISION_PARTS, SimParams
+
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -28,7 +30,7 @@ def main(argv=None) -> int:
     parser.add_argument("trials", type=int, nargs="+")
     parser.add_argument("--mode", default="partial", choices=("partial", "complete", "multiview"))
     parser.add_argument("--config", default=None)
-    parser.add_argument("--collision-parts", default="vhacd", choices=("vhacd", "coacd"),
+    parser.add_argument("--collision-parts", default="vhacd", choices=COLLISION_PARTS,
                         help="the objects' collision parts, as `normalgrasp sim --collision-parts` (default vhacd)")
     parser.add_argument("--execute", action="store_true", help="execute the grasp and list the contacts after closing")
     parser.add_argument("--objects", default=str(Path(__file__).resolve().parents[1].parent / "shared/data/ycb"))
@@ -38,7 +40,6 @@ def main(argv=None) -> int:
     from normalgrasp.config import load_config
     from normalgrasp.errors import NormalGraspError
     from normalgrasp.sim.benchmark import load_assets
-    from normalgrasp.sim.params import SimParams
     from normalgrasp.sim.sensor import SensorParams
     from normalgrasp.sim.trial import detector_config, execute, place_and_sense, plan
 

@@ -148,8 +148,7 @@ def filled_walls(parts, render) -> bool:
     every other shared object 0.98-1.42, the mug's handle and inside the most)."""
     if not render.is_watertight:
         return False
-    hulls = [h for h in map(_solid_hull, parts) if h is not None]
-    return sum(h.volume for h in hulls) > COACD_FILLED * abs(render.volume)
+    return sum(h.volume for h in solid_hulls(parts)) > COACD_FILLED * abs(render.volume)
 
 
 def load_object(folder, params: SimParams = SimParams(), masses: "dict | None" = None) -> ObjectAsset:
@@ -184,7 +183,12 @@ def _solid_hull(verts):
 
 def collision_parts(obj: ObjectAsset) -> list:
     """The convex parts MuJoCo collides with (those with a volume), as trimesh hulls, object frame."""
-    return [h for h in map(_solid_hull, obj.parts) if h is not None]
+    return solid_hulls(obj.parts)
+
+
+def solid_hulls(parts) -> list:
+    """The convex hulls (trimesh) of the vertex arrays ``parts`` that have a volume."""
+    return [h for h in map(_solid_hull, parts) if h is not None]
 
 
 def seen_surface(obj: ObjectAsset, surface: str = "collision"):
