@@ -50,6 +50,7 @@ class CompletionParams:
     seen_radius: float = 0.006
     edge_pixels: float = 2.0
     walls: bool = True
+    shells: bool = True
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -128,14 +129,24 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
                 floor = 1.0 - keep.mean()
             elif 1.0 - keep.mean() > floor + MAX_EXTRA_SEEN:
                 break
-            best_q, best_keep = q, keep
+            best_q, best_keep, axis_world = q, keep, centre + shift * e1
         _drop_seen(p, best_q, best_keep, params.seen_radius)
         out_p.append(best_q[best_keep])
         out_n.append(m[best_keep])
         out_id.append(np.full(int(best_keep.sum()), obj))
+        hollow = None
+        if params.shells:
+            inner = _faces_in(p, n, axis_world, up)
+            hollow = p[inner]
+            back, back_n = hollow - SHELL_THICKNESS * n[inner], -n[inner]
+            keep = hidden(back)
+            _drop_seen(p, back, keep, 0.5 * SHELL_THICKNESS)
+            out_p.append(back[keep])
+            out_n.append(back_n[keep])
+            out_id.append(np.full(int(keep.sum()), obj))
         if params.walls:
             w, wn = walls(np.concatenate([p, best_q[best_keep]]), plane, e1, e2, params.voxel or WALL_CELL,
-                          free_space.camera)
+                          free_space.camera, hollow)
             keep = hidden(w)
             _drop_seen(p, w, keep, params.seen_radius)
             out_p.append(w[keep])
@@ -159,7 +170,7 @@ MAX_EXTRA_SEEN = 0.02  # fraction of turned points allowed to fall in seen-empty
 WALL_CELL = 0.003  # m, the height map's cell where completion.voxel is 0
 
 
-def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
+def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3), hollow_world=None):
     """Points and outward normals ``(m, 3)`` of the sides under an object's outline, down to the table.
 
     The object's points (seen and guessed) are binned on the table in cells of ``cell`` m along
@@ -188,6 +199,14 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
     np.maximum.at(top, flat, h)
     occupied = np.isfinite(top).reshape(dims)
     cells = np.argwhere(occupied)
+    inside_wall = np.zeros(dims, bool)
+    if hollow_world is not None and len(hollow_world):
+        hij = np.floor(np.stack([(hollow_world - origin_world) @ e1, (hollow_world - origin_world) @ e2], axis=1)
+                       / cell).astype(np.int64) - origin
+        hij = hij[(hij >= 0).all(axis=1) & (hij < dims).all(axis=1)]
+        inside_wall[hij[:, 0], hij[:, 1]] = True
+        from scipy.ndimage import binary_dilation
+        inside_wall = binary_dilation(inside_wall, iterations=HOLLOW_REACH)
     out_p, out_n = [], []
     order = np.argsort(flat, kind="stable")
     sorted_flat = flat[order]
@@ -205,6 +224,8 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3)):
         ends = np.searchsorted(sorted_flat, ids, side="right")
         normal_2d = _outline_normals(edge, outline, np.array([di, dj], float))
         for c in range(len(edge)):
+            if inside_wall[edge[c, 0], edge[c, 1]]:
+                continue  # a wall seen from inside: no solid under this edge
             members = order[starts[c]:ends[c]]
             at = uv[members].mean(axis=0)
             at[axis] = sign * np.max(sign * uv[members, axis])
@@ -254,6 +275,21 @@ def _outline_normals(edge, outline: Outline, side):
             continue  # the cells run along the side: no line across it to trust
         normals[c] = n if n @ side > 0 else -n
     return normals
+
+
+HOLLOW_REACH = 2  # cells
+SHELL_THICKNESS = 0.003
+FACES_IN_LEVEL = 0.3
+FACES_IN_COS = 0.5
+
+
+def _faces_in(points_world, normals_world, axis_world, up):
+    """``(n,)`` True where a seen surface faces the object's vertical axis through ``axis_world``."""
+    d = points_world - axis_world
+    d -= np.outer(d @ up, up)
+    nh = normals_world - np.outer(normals_world @ up, up)
+    dn, nn = np.linalg.norm(d, axis=1), np.linalg.norm(nh, axis=1)
+    return (nn > FACES_IN_LEVEL) & (np.einsum("ij,ij->i", d, nh) < -FACES_IN_COS * dn * nn)
 
 
 def _drop_seen(seen_world, guessed_world, keep, radius: float) -> None:

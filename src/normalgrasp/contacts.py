@@ -34,7 +34,9 @@ STATUS = {
 @dataclass(frozen=True)
 class ContactParams:
     """contact_depth : points within this distance (m) of a pad's first contact count as touched.
-    min_contact_width : the contacts must be at least this far apart (m); > 2 contact_depth.
+    min_contact_width : the contacts must be at least this far apart (m). Where they are less
+    than two ``contact_depth`` apart (a thin wall pinched), each pad touches the points of its
+    own half of the gap.
     min_contact_points : each pad must touch at least this many points.
     pregrasp_clearance : the opening before closing is the contact width plus twice this (m),
     capped by the gripper's maximum opening.
@@ -50,7 +52,7 @@ class ContactParams:
     :func:`candidates_from_contacts`); False scores them as if seen (sessions 1-4)."""
 
     contact_depth: float = 0.003
-    min_contact_width: float = 0.008
+    min_contact_width: float = 0.002
     min_contact_points: int = 3
     pregrasp_clearance: float = 0.01
     completed_clearance: float = 0.025
@@ -63,11 +65,8 @@ class ContactParams:
 
         if not self.contact_depth > 0:
             raise ConfigError(f"contacts.contact_depth must be > 0 m, got {self.contact_depth}")
-        if not self.min_contact_width > 2 * self.contact_depth:
-            raise ConfigError(
-                f"contacts.min_contact_width ({self.min_contact_width}) must exceed 2 x contact_depth "
-                f"({2 * self.contact_depth}), or the two pads would share contact points"
-            )
+        if not self.min_contact_width > 0:
+            raise ConfigError(f"contacts.min_contact_width must be > 0 m, got {self.min_contact_width}")
         if self.min_contact_points < 1:
             raise ConfigError(f"contacts.min_contact_points must be >= 1, got {self.min_contact_points}")
         if self.min_room < 0 or self.min_room_guessed < 0:
@@ -311,8 +310,9 @@ def close_one(points_world, sample_world, closing, y_axis, approach, width, grip
     if len(idx) == 0:
         return 1, 0.0, 0.0, empty, empty
     lo, hi = s[idx].min(), s[idx].max()
-    left = idx[s[idx] <= lo + params.contact_depth]
-    right = idx[s[idx] >= hi - params.contact_depth]
+    reach = min(params.contact_depth, 0.5 * (hi - lo))  # a wall thinner than two patches: each pad its own half
+    left = idx[s[idx] <= lo + reach]
+    right = idx[s[idx] >= hi - reach]
     if hi - lo < params.min_contact_width:
         return 3, lo, hi, left, right
     if hi - lo > max_contact_width(gripper, params):

@@ -176,9 +176,10 @@ def close(points_world, sample_world, closing, y_axis, approach, width, gripper,
     if len(rows) == 0:
         return 1, 0.0, 0.0, rows, rows
     s_left, s_right = float(along[rows].min()), float(along[rows].max())
-    left = rows[along[rows] - s_left <= params.contact_depth]
-    right = rows[s_right - along[rows] <= params.contact_depth]
     gap = s_right - s_left
+    reach = min(params.contact_depth, 0.5 * gap)  # a wall thinner than two patches: each pad its own half
+    left = rows[along[rows] - s_left <= reach]
+    right = rows[s_right - along[rows] <= reach]
     if gap < params.min_contact_width:
         status = 3
     elif gap > gripper.max_opening - params.contact_depth:

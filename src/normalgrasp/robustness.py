@@ -139,7 +139,8 @@ def _close_perturbed(points_world, normals_world, guessed, foreign, poses, openi
         & (np.abs(s) <= 0.5 * opening)
     lo = np.where(inside, s, np.inf).min(axis=1)
     hi = np.where(inside, s, -np.inf).max(axis=1)
-    depth = contact_params.contact_depth
+    gap = np.where(inside.any(axis=1), hi - lo, 0.0)
+    depth = np.minimum(contact_params.contact_depth, 0.5 * gap)[:, None]  # each pad its own half of a thin wall
     left = inside & (s <= lo[:, None] + depth)
     right = inside & (s >= hi[:, None] - depth)
     n_left, n_right = left.sum(axis=1), right.sum(axis=1)

@@ -392,20 +392,28 @@ def _close_chunk(lo_i, hi_i, cloud, grid, thin, thin_grid, frames, rule, out):
                 if width > max_width:
                     status[i, j, k] = 4
                     continue
-                high_floor = high - depth
+                reach = depth  # a wall thinner than two patches: each pad touches its own half
+                k_l, k_nl, k_gl = sum_l, nl, guessed_l
+                if width < 2.0 * depth:
+                    reach = 0.5 * width
+                    e2 = first
+                    while e2 < n and s_sorted[e2] <= low + reach:
+                        e2 += 1
+                    k_l, k_nl, k_gl = _marked_sums(inside, left_score, by_s.guessed, first, e2)
+                high_floor = high - reach
                 b = last
                 while b > 0 and s_sorted[b - 1] >= high_floor:
                     b -= 1
                 sum_r, nr, guessed_both = _marked_sums(inside, right_score, by_s.guessed, b, last + 1)
-                guessed_both += guessed_l
-                n_left[i, j, k] = nl
+                guessed_both += k_gl
+                n_left[i, j, k] = k_nl
                 n_right[i, j, k] = nr
                 n_guessed[i, j, k] = guessed_both
-                if nl < min_points or nr < min_points:
+                if k_nl < min_points or nr < min_points:
                     status[i, j, k] = 5
                     continue
                 status[i, j, k] = 0
-                score[i, j, k] = 0.5 * (sum_l / nl + sum_r / nr)
+                score[i, j, k] = 0.5 * (k_l / k_nl + sum_r / nr)
         for j in range(n_distinct, n_rot):  # the footprint of rotation j is that of j mod n_distinct
             jd = j % n_distinct
             for k in range(k_count):
