@@ -24,7 +24,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-results}
 grippers=${GRIPPERS:-thesis short}
-ablations="no_margins no_hidden no_palm_hidden no_depth_search no_robustness no_holding no_spread no_guess_discount no_walls no_join no_tip_margin"
+ablations="no_margins no_hidden no_palm_hidden no_depth_search no_robustness no_holding no_spread no_guess_discount no_walls no_join no_tip_margin no_shells"
 all_runs="partial_default complete multiview random partial_thesis partial_attempts3"
 for a in $ablations; do all_runs="$all_runs partial_$a"; done
 all_runs="$all_runs partial_tolerant"

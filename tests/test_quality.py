@@ -204,6 +204,7 @@ def test_thesis_preset_turns_every_addition_off():
     assert thesis.collision.palm_margin == thesis.collision.finger_margin == thesis.collision.pad_back_margin == 0
     assert thesis.robustness.perturbations == 0 and not thesis.sampling.search_depth
     assert not thesis.contacts.discount_guessed and thesis.ranking.spread_radius == 0
+    assert thesis.contacts.min_contact_width == 0.008  # no wall thinner than two contact depths
     assert not thesis.holding.rank
 
 
@@ -455,3 +456,32 @@ def test_the_guess_is_as_dense_from_a_dense_camera_as_from_a_sparse_one():
         seen[fx] = len(points)
     assert seen[1575.0] > 7 * seen[525.0]
     assert added[525.0] > 300 and 0.67 * added[525.0] < added[1575.0] < 1.5 * added[525.0], added
+
+
+def _cup_from_above():
+    import open3d as o3d
+
+    cup = scenes.cup_mesh(radius=0.04, height=0.08, wall=0.002)
+    table = o3d.geometry.TriangleMesh.create_box(0.8, 0.8, 0.01).translate((-0.4, -0.4, -0.01))
+    eye = np.array([-0.6 * np.cos(np.radians(55)), 0.0, 0.6 * np.sin(np.radians(55))])
+    camera2world = scenes.look_at(eye, [0, 0, 0.04])
+    return scenes.render_depth([cup, table], camera2world, noise_at_1m=0.001, rng=0), camera2world
+
+
+def test_a_wall_seen_from_inside_has_its_outside_just_behind_it():
+    """A 2 mm cup wall (outer radius 40 mm) seen from above: the far wall is seen from inside.
+    Its outside is guessed 3 mm behind the seen inner face, so the rim is pinched across the wall
+    and the cup grasped across its 80 mm; without that guess a pad is sent into the hollow."""
+    points, camera2world = _cup_from_above()
+    result = detect(points, camera2world=camera2world)
+    centres = result.grasps2world[:, :3, 3]
+    radius = np.hypot(centres[:, 0], centres[:, 1])
+    pinch = result.widths < 0.006
+    across = np.abs(result.widths - 0.080) < 0.003
+    assert pinch.any() and across.any() and np.all(pinch | across)
+    assert np.all(np.abs(radius[pinch] - 0.039) < 0.0025)  # on the wall, whose middle is 39 mm out
+    assert np.all(np.abs(np.abs(result.grasps2world[pinch, 2, 0])) < 0.1)  # closing level, across the wall
+    assert np.all(radius[across] < 0.005)  # through the cup's axis
+    plain = detect(points, camera2world=camera2world, config=DetectorConfig().replace(completion={"shells": False}))
+    plain_radius = np.hypot(plain.grasps2world[:, 0, 3], plain.grasps2world[:, 1, 3])
+    assert np.any((plain.widths < 0.015) & (plain_radius < 0.037))  # a far pad inside the hollow

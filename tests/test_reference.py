@@ -341,3 +341,46 @@ def test_the_closing_kernel_is_the_oracle_on_random_clouds_and_grippers(rotation
         assert_allclose(fast.widths, want["widths"], atol=1e-12)
         assert_allclose(fast.scores, want["scores"], atol=1e-9)
         assert_allclose(fast.grasps2world, want["grasps2world"], atol=1e-12)
+
+
+@pytest.mark.parametrize("gap_mm", [2.5, 4.0, 5.5])
+def test_a_thin_wall_is_pinched_each_pad_on_its_own_face_by_the_kernel_and_the_oracle(gap_mm):
+    """Two faces of a wall thinner than two contact depths (6 mm): each pad touches its own face
+    (the points of its half of the gap), so facing normals score near 1, and the kernel agrees."""
+    from normalgrasp.contacts import candidates_from_contacts, close_fingers
+    from normalgrasp.sampling import SamplingParams
+
+    g, c = GripperGeometry(), ContactParams()
+    rng = np.random.default_rng(3)
+    gap = gap_mm / 1000
+    points, _ = parallel_faces(gap, half=0.012)
+    points = points + rng.normal(0.0, 0.0002, points.shape)
+    normals = np.where(points[:, :1] < gap / 2, [[-1.0, 0.0, 0.0]], [[1.0, 0.0, 0.0]])  # outward, each face
+    near = np.flatnonzero((points[:, 0] < gap / 2) & (np.abs(points[:, 1]) < 0.003) & (np.abs(points[:, 2]) < 0.003))
+    samples = points[near[:5]]
+    x = np.tile([1.0, 0.0, 0.0], (5, 1))
+    u, v = np.tile([0.0, 1.0, 0.0], (5, 1)), np.tile([0.0, 0.0, 1.0], (5, 1))
+    widths = SamplingParams().resolved_widths(g.max_opening)
+    grid = build_grid(points, 0.01)
+    status, lo, hi, score, *_ = close_fingers(points, normals, grid, samples, x, u, v, widths, g, c, 4)
+    want = reference.evaluate(points, normals, samples, x, u, v, widths, g, c, CollisionParams(), None, 4)
+    assert np.array_equal(status.reshape(-1, len(widths)), want["status"])
+    fast = candidates_from_contacts(status, lo, hi, score, samples, x, u, v, g, c, 4)
+    assert len(fast) == len(want["widths"]) > 0
+    assert_allclose(fast.widths, want["widths"], atol=1e-12)
+    assert_allclose(fast.scores, want["scores"], atol=1e-9)
+    assert_allclose(fast.widths, gap, atol=0.0015)  # the wall's thickness, within the faces' noise
+    assert np.all(fast.scores > 0.95)  # each pad on its own face, none on the other's
+    # the same wall with the sessions-1-17 rule (contacts 8 mm apart at least) is not a grasp
+    old = dataclasses.replace(c, min_contact_width=0.008)
+    assert not (close_fingers(points, normals, grid, samples, x, u, v, widths, g, old, 4)[0] == 0).any()
+
+
+def test_contacts_closer_than_the_least_width_are_no_grasp():
+    g, c = GripperGeometry(), ContactParams()
+    points, sample = parallel_faces(0.0015)  # 1.5 mm: below min_contact_width (2 mm)
+    for close in (reference.close, close_one):
+        assert close(points, points[sample], *np.eye(3), 0.06, g, c)[0] == 3
+        wall, row = parallel_faces(0.0025)
+        status, lo, hi, left, right = close(wall, wall[row], *np.eye(3), 0.06, g, c)
+        assert status == 0 and len(left) == len(right) == 169  # each pad its own face of a 2.5 mm wall

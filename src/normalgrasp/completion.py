@@ -41,7 +41,15 @@ class CompletionParams:
     docs/method.md departures 25 and 28).
     walls : also guess the object's sides below its seen outline, down to the table (:func:`walls`):
     an object rests on the table, so what lies under a seen top is occupied (the height-map
-    assumption of top-down grasp planners); kept only where the camera could not have seen it."""
+    assumption of top-down grasp planners); kept only where the camera could not have seen it.
+    shells : a seen surface that faces the object's own vertical axis is the inside of a wall (a
+    solid's outside faces away from its axis): guess the wall's outside ``shell_thickness``
+    behind it, facing the other way, and stand no guessed side (``walls``) under the outline
+    next to it. A cup's or a bowl's far wall, seen from inside, is then pinched across the wall
+    instead of across a phantom solid (docs/method.md, departure 36).
+    shell_thickness : how thick (m) such a wall is guessed: the pads' contact depth (3 mm), so
+    that the two faces' noisy points stay apart; a thinner real wall only moves the grasp's
+    centre by half the difference, within the pads' room."""
 
     method: str = "symmetry"
     free_space_margin: float = 0.01
@@ -51,6 +59,7 @@ class CompletionParams:
     edge_pixels: float = 2.0
     walls: bool = True
     shells: bool = True
+    shell_thickness: float = 0.003
 
     def __post_init__(self):
         from .errors import ConfigError
@@ -59,6 +68,8 @@ class CompletionParams:
             raise ConfigError(f"completion.method must be one of {METHODS}, got {self.method!r}")
         if not self.angular_bin > 0 or self.free_space_margin < 0:
             raise ConfigError("completion.angular_bin must be > 0 rad and free_space_margin >= 0 m")
+        if not self.shell_thickness > 0:
+            raise ConfigError(f"completion.shell_thickness must be > 0 m, got {self.shell_thickness}")
 
 
 def angular_pitch(points_world, nearest_world, camera_world) -> float:
@@ -134,13 +145,13 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
         out_p.append(best_q[best_keep])
         out_n.append(m[best_keep])
         out_id.append(np.full(int(best_keep.sum()), obj))
-        hollow = None
+        hollow = None  # the inside of a wall, seen: its outside lies just behind it
         if params.shells:
-            inner = _faces_in(p, n, axis_world, up)
+            inner = faces_axis(p, n, axis_world, up)
             hollow = p[inner]
-            back, back_n = hollow - SHELL_THICKNESS * n[inner], -n[inner]
+            back, back_n = hollow - params.shell_thickness * n[inner], -n[inner]
             keep = hidden(back)
-            _drop_seen(p, back, keep, 0.5 * SHELL_THICKNESS)
+            _drop_seen(p, back, keep, 0.5 * params.shell_thickness)  # not where another surface was seen
             out_p.append(back[keep])
             out_n.append(back_n[keep])
             out_id.append(np.full(int(keep.sum()), obj))
@@ -181,7 +192,9 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3), ho
     at the outermost point of the cell on that side, every ``cell`` m. Its normal is horizontal,
     away from the footprint's neighbouring empty cells. What stands on a table rests on it: a
     seen top hides the sides beneath it when the camera looks along them (a box's long sides seen
-    end-on), and a pad placed there meets them.
+    end-on), and a pad placed there meets them. No column stands at an edge cell within
+    HOLLOW_REACH cells of a point of ``hollow_world`` (k, 3), the seen inside of a wall: what is
+    under such an outline is the wall's outside, guessed behind it, not a solid.
     """
     up = plane.normal
     heights = plane.height(points_world)
@@ -199,13 +212,14 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3), ho
     np.maximum.at(top, flat, h)
     occupied = np.isfinite(top).reshape(dims)
     cells = np.argwhere(occupied)
-    inside_wall = np.zeros(dims, bool)
+    inside_wall = np.zeros(dims, bool)  # cells near a wall seen from inside: no solid under them
     if hollow_world is not None and len(hollow_world):
+        from scipy.ndimage import binary_dilation
+
         hij = np.floor(np.stack([(hollow_world - origin_world) @ e1, (hollow_world - origin_world) @ e2], axis=1)
                        / cell).astype(np.int64) - origin
         hij = hij[(hij >= 0).all(axis=1) & (hij < dims).all(axis=1)]
         inside_wall[hij[:, 0], hij[:, 1]] = True
-        from scipy.ndimage import binary_dilation
         inside_wall = binary_dilation(inside_wall, iterations=HOLLOW_REACH)
     out_p, out_n = [], []
     order = np.argsort(flat, kind="stable")
@@ -225,7 +239,7 @@ def walls(points_world, plane, e1, e2, cell: float, origin_world=np.zeros(3), ho
         normal_2d = _outline_normals(edge, outline, np.array([di, dj], float))
         for c in range(len(edge)):
             if inside_wall[edge[c, 0], edge[c, 1]]:
-                continue  # a wall seen from inside: no solid under this edge
+                continue  # the wall's outside is guessed behind its seen inside instead
             members = order[starts[c]:ends[c]]
             at = uv[members].mean(axis=0)
             at[axis] = sign * np.max(sign * uv[members, axis])
@@ -277,19 +291,20 @@ def _outline_normals(edge, outline: Outline, side):
     return normals
 
 
-HOLLOW_REACH = 2  # cells
-SHELL_THICKNESS = 0.003
-FACES_IN_LEVEL = 0.3
-FACES_IN_COS = 0.5
+HOLLOW_REACH = 2  # cells: a seen wall's inside this near an outline cell stands no guessed side under it
+FACES_LEVEL = 0.3  # a surface faces its axis when its normal is at least 17.5 degrees from vertical ...
+FACES_COS = 0.5  # ... and its level part within 60 degrees of the direction to the axis
 
 
-def _faces_in(points_world, normals_world, axis_world, up):
-    """``(n,)`` True where a seen surface faces the object's vertical axis through ``axis_world``."""
+def faces_axis(points_world, normals_world, axis_world, up):
+    """``(n,)`` True where a surface (points and normals ``(n, 3)``) faces the vertical line
+    through ``axis_world`` (``up`` the vertical): the inside of a wall around it. A solid's
+    outside faces away from its axis, and a level top faces neither way."""
     d = points_world - axis_world
     d -= np.outer(d @ up, up)
     nh = normals_world - np.outer(normals_world @ up, up)
     dn, nn = np.linalg.norm(d, axis=1), np.linalg.norm(nh, axis=1)
-    return (nn > FACES_IN_LEVEL) & (np.einsum("ij,ij->i", d, nh) < -FACES_IN_COS * dn * nn)
+    return (nn > FACES_LEVEL) & (np.einsum("ij,ij->i", d, nh) < -FACES_COS * dn * nn)
 
 
 def _drop_seen(seen_world, guessed_world, keep, radius: float) -> None:

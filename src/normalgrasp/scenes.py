@@ -116,6 +116,25 @@ def box_mesh(size, centre=(0.0, 0.0, 0.0), yaw: float = 0.0):
     return mesh
 
 
+def cup_mesh(radius: float = 0.04, height: float = 0.08, wall: float = 0.002, sections: int = 96):
+    """An Open3D mesh of an open cup standing on z = 0 (z up): a cylinder of outer ``radius``
+    and ``height`` whose side and bottom are ``wall`` thick, metres."""
+    import open3d as o3d
+
+    r_in = radius - wall
+    profile = np.array([[0.0, 0.0], [radius, 0.0], [radius, height], [r_in, height], [r_in, wall], [0.0, wall]])
+    angles = 2 * np.pi * np.arange(sections) / sections
+    rings = np.stack([np.c_[r * np.cos(angles), r * np.sin(angles), np.full(sections, z)] for r, z in profile])
+    vertices = rings.reshape(-1, 3)
+    faces = []
+    for k in range(len(profile) - 1):
+        a = k * sections + np.arange(sections)
+        b = k * sections + (np.arange(sections) + 1) % sections
+        faces += [np.c_[a, b, a + sections], np.c_[b, b + sections, a + sections]]
+    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices),
+                                     o3d.utility.Vector3iVector(np.concatenate(faces).astype(np.int32)))
+
+
 def tabletop(seed: int = 0, width: int = 640, height: int = 480, fx: float = 525.0, distance: float = 0.75):
     """A table (1.2 x 1.2 m) with a box, a can and a small box, seen from the front and above.
 
