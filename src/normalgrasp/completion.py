@@ -292,7 +292,7 @@ def _outline_normals(edge, outline: Outline, side):
 
 
 HOLLOW_REACH = 2  # cells: a seen wall's inside this near an outline cell stands no guessed side under it
-FACES_LEVEL = 0.3  # a surface faces its axis when its normal is at least 17.5 degrees from vertical ...
+FACES_LEVEL = 0.7  # a surface faces its axis when it is steeper than 45 degrees (a top's noisy normals are not) ...
 FACES_COS = 0.5  # ... and its level part within 60 degrees of the direction to the axis
 
 

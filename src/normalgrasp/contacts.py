@@ -28,6 +28,7 @@ STATUS = {
     3: "contacts closer than min_contact_width",
     4: "contacts wider than the gripper opens",
     5: "too few points under a pad",
+    6: "contacts closer than two contact depths on faces not turned to the pads",
 }
 
 

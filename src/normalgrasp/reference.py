@@ -201,6 +201,18 @@ def score(left_normals_world, right_normals_world, closing_world) -> float:
     return float(0.5 * (left + right))
 
 
+def facing(left_normals_world, right_normals_world, closing_world) -> bool:
+    """Whether each pad's points are, on average, turned towards it by more than a face at 60
+    degrees from it: the mean similarity of :func:`score` above ``exp(-0.5)`` on both pads. Contacts
+    closer than two contact depths pinch a wall only then (not a corner or an edge)."""
+    from .kernels.closing import FACING
+
+    closing = np.asarray(closing_world, dtype=float)
+    left = np.exp(-0.5 * np.sum((np.asarray(left_normals_world) + closing) ** 2, axis=1)).mean()
+    right = np.exp(-0.5 * np.sum((np.asarray(right_normals_world) - closing) ** 2, axis=1)).mean()
+    return bool(left > FACING and right > FACING)
+
+
 def pose(centre_world, closing_world, approach_world) -> np.ndarray:
     """gripper2world ``(4, 4)``: rotation columns ``[closing, approach x closing, approach]``."""
     T = np.eye(4)
@@ -239,6 +251,9 @@ def evaluate(points_world, normals_world, samples_world, x, u, v, widths, grippe
                 status_all[row, k] = 2
                 continue
             previous = hi
+            if status == 0 and hi - lo < 2 * contact_params.contact_depth and not facing(
+                    normals_world[left], normals_world[right], x[i]):
+                status = 6
             status_all[row, k] = status
             if status != 0:
                 continue

@@ -153,7 +153,14 @@ def _close_perturbed(points_world, normals_world, guessed, foreign, poses, openi
     sim_right = np.exp(-(1.0 - dots.T))
     nl, nr = np.maximum(n_left, 1), np.maximum(n_right, 1)
     fl, fr = left.astype(float), right.astype(float)
-    score = 0.5 * ((sim_left * fl).sum(axis=1) / nl + (sim_right * fr).sum(axis=1) / nr)
+    pad_left, pad_right = (sim_left * fl).sum(axis=1) / nl, (sim_right * fr).sum(axis=1) / nr
+    # contacts closer than two contact depths pinch a wall only where each pad's face is turned
+    # towards it (the closing kernel's rule); else they are a corner or an edge, which a pad slides off
+    from .kernels.closing import FACING
+
+    thin = gap < 2.0 * contact_params.contact_depth
+    closes &= ~thin | ((pad_left > FACING) & (pad_right > FACING))
+    score = 0.5 * (pad_left + pad_right)
     if contact_params.discount_guessed:
         share = 0.5 * (fl @ guessed / nl + fr @ guessed / nr)  # each pad weighs half, as in contacts
         score = (1.0 - share) * score + share * UNKNOWN_SIMILARITY

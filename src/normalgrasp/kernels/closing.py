@@ -48,6 +48,8 @@ the left and the right pad."""
 
 N_BINS = 4096
 E_MINUS_2 = math.exp(-2.0)  # point_score(c) * point_score(-c)
+FACING = math.exp(-0.5)  # point_score of a face turned 60 degrees from its pad: contacts closer than two
+# contact depths pinch a wall only where each pad's points are, on average, turned towards it this much
 
 
 @njit(cache=True, inline="always")
@@ -411,6 +413,9 @@ def _close_chunk(lo_i, hi_i, cloud, grid, thin, thin_grid, frames, rule, out):
                 n_guessed[i, j, k] = guessed_both
                 if k_nl < min_points or nr < min_points:
                     status[i, j, k] = 5
+                    continue
+                if width < 2.0 * depth and (k_l <= FACING * k_nl or sum_r <= FACING * nr):
+                    status[i, j, k] = 6  # a corner or an edge, not a wall: a pad slides off it
                     continue
                 status[i, j, k] = 0
                 score[i, j, k] = 0.5 * (k_l / k_nl + sum_r / nr)
