@@ -2,6 +2,7 @@
 
     python benchmarks/completion_error.py [--objects ../shared/data/ycb] [--trials 10]
                                           [--config FILE] [--gripper thesis]
+                                          [--collision-parts vhacd|coacd] [--only OBJ,OBJ]
 
 For the benchmark's partial-mode trials (seed 0, the same scenes as `normalgrasp sim`), detect
 on the sensed view and measure every point completion added against the object's collision
@@ -17,8 +18,10 @@ import sys
 
 import numpy as np
 
+from normalgrasp.sim.params import COLLISION_PARTS
 
-def trial_errors(objects, name, index, trial, config_file, gripper):
+
+def trial_errors(objects, name, index, trial, config_file, gripper, collision_parts="vhacd"):
     """``(median mm, share > 3 mm inside, share > 3 mm outside)`` of one trial's added points, or None."""
     import open3d as o3d
 
@@ -41,10 +44,11 @@ def trial_errors(objects, name, index, trial, config_file, gripper):
 
     patched = [m for m in list(sys.modules.values())
                if getattr(m, "__name__", "").startswith("normalgrasp") and getattr(m, "complete", None) is original]
-    asset = load_assets(objects, [name])[0]
+    params = SimParams(collision_parts=collision_parts)
+    asset = load_assets(objects, [name], params=params)[0]
     config = detector_config("partial", load_config(config_file, gripper=gripper))
     _, object2world, _, cloud, _ = place_and_sense(asset, np.random.SeedSequence([0, index, trial]), "partial", config,
-                                                   SimParams(), SensorParams())
+                                                   params, SensorParams())
     for m in patched:
         m.complete = recording
     try:
@@ -72,15 +76,22 @@ def main(argv=None) -> int:
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--config", help="detector configuration TOML")
     parser.add_argument("--gripper", default="thesis")
+    parser.add_argument("--collision-parts", default="vhacd", choices=COLLISION_PARTS,
+                        help="the objects' collision parts, as `normalgrasp sim --collision-parts` (default vhacd)")
+    parser.add_argument("--only", help="comma-separated object names (default: every object)")
     args = parser.parse_args(argv)
     from normalgrasp.sim.scene import list_objects
 
     names = [p.name for p in list_objects(args.objects)]
+    wanted = set(args.only.split(",")) if args.only else set(names)
     print("| object | trials | median distance mm (- inside) | share > 3 mm inside | share > 3 mm outside |")
     print("|---|---|---|---|---|")
     for index, name in enumerate(names):
+        if name not in wanted:
+            continue
         rows = [r for t in range(args.trials)
-                if (r := trial_errors(args.objects, name, index, t, args.config, args.gripper)) is not None]
+                if (r := trial_errors(args.objects, name, index, t, args.config, args.gripper, args.collision_parts))
+                is not None]
         if not rows:
             print(f"| {name} | 0 | | | |")
             continue

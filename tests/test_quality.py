@@ -78,14 +78,18 @@ def test_a_far_pad_on_the_hidden_back_is_marked_guessed_and_scored_as_a_guess():
     assert naive.scores[naive_sight].max() > 0.9
 
 
-def _robustness_of(points_world, normals_world, pose, opening, gripper=GripperGeometry()):
+def _robustness_of(points_world, normals_world, pose, opening, gripper=GripperGeometry(), contacts=ContactParams()):
     n = len(points_world)
     return robustness(points_world, normals_world, np.zeros(n, bool), np.zeros(n, np.int64),
                       build_grid(points_world, 0.01), pose[None], np.array([opening]), np.zeros(1, np.int64), gripper,
-                      ContactParams(), CollisionParams(), None, RobustnessParams(), seed=0)
+                      contacts, CollisionParams(), None, RobustnessParams(), seed=0)
 
 
-def test_a_grasp_on_a_narrow_ledge_is_not_robust_and_one_across_a_wide_face_is():
+@pytest.mark.parametrize("least_width", [0.008, 0.002])
+def test_a_grasp_on_a_narrow_ledge_is_not_robust_and_one_across_a_wide_face_is(least_width):
+    """Also where thin walls may be pinched (a least width of 2 mm): the pads of a pose turned onto
+    the box's top edge, 2-4 mm apart on faces not turned to them, do not hold it."""
+    contacts = ContactParams(min_contact_width=least_width)
     points, normals = scenes.box_surface((0.04, 0.04, 0.06), 0.001)
     g = GripperGeometry()
     # top down, closing across x; the box top is at z = 0.06
@@ -93,8 +97,8 @@ def test_a_grasp_on_a_narrow_ledge_is_not_robust_and_one_across_a_wide_face_is()
     # the pads overlap the box by 2 mm at their tips: 5 mm of error back along the approach loses it
     ledge = grasps2world_from_axes([[0.0, 0.0, 0.06 + 0.5 * g.pad_height - 0.002]], [[1.0, 0.0, 0.0]],
                                    [[0.0, 0.0, -1.0]])[0]
-    r_wide, s_wide, _ = _robustness_of(points, normals, wide, 0.06)
-    r_ledge, s_ledge, _ = _robustness_of(points, normals, ledge, 0.06)
+    r_wide, s_wide, _ = _robustness_of(points, normals, wide, 0.06, contacts=contacts)
+    r_ledge, s_ledge, _ = _robustness_of(points, normals, ledge, 0.06, contacts=contacts)
     assert r_wide[0] > 0.95 and s_wide[0] > 0.9
     # uniform +-5 mm along the approach: at most 7 in 10 keep the 2 mm overlap
     assert r_ledge[0] < 0.75 and s_ledge[0] < s_wide[0]
@@ -204,7 +208,6 @@ def test_thesis_preset_turns_every_addition_off():
     assert thesis.collision.palm_margin == thesis.collision.finger_margin == thesis.collision.pad_back_margin == 0
     assert thesis.robustness.perturbations == 0 and not thesis.sampling.search_depth
     assert not thesis.contacts.discount_guessed and thesis.ranking.spread_radius == 0
-    assert thesis.contacts.min_contact_width == 0.008  # no wall thinner than two contact depths
     assert not thesis.holding.rank
 
 
@@ -470,18 +473,22 @@ def _cup_from_above():
 
 def test_a_wall_seen_from_inside_has_its_outside_just_behind_it():
     """A 2 mm cup wall (outer radius 40 mm) seen from above: the far wall is seen from inside.
-    Its outside is guessed 3 mm behind the seen inner face, so the rim is pinched across the wall
-    and the cup grasped across its 80 mm; without that guess a pad is sent into the hollow."""
+    Its outside is guessed 3 mm behind the seen inner face: the cup is grasped across its 80 mm
+    through its axis, and, with a least contact width below two contact depths, the rim is pinched
+    across the wall; without that guess such a pinch sends a pad into the hollow."""
     points, camera2world = _cup_from_above()
     result = detect(points, camera2world=camera2world)
     centres = result.grasps2world[:, :3, 3]
-    radius = np.hypot(centres[:, 0], centres[:, 1])
-    pinch = result.widths < 0.006
     across = np.abs(result.widths - 0.080) < 0.003
-    assert pinch.any() and across.any() and np.all(pinch | across)
+    assert across.sum() >= 3 and np.all(np.hypot(centres[across, 0], centres[across, 1]) < 0.005)
+    thin = DetectorConfig().replace(contacts={"min_contact_width": 0.002})
+    result = detect(points, camera2world=camera2world, config=thin)
+    radius = np.hypot(result.grasps2world[:, 0, 3], result.grasps2world[:, 1, 3])
+    pinch = result.widths < 0.006
+    assert pinch.any() and np.all(pinch | (np.abs(result.widths - 0.080) < 0.003))
     assert np.all(np.abs(radius[pinch] - 0.039) < 0.0025)  # on the wall, whose middle is 39 mm out
-    assert np.all(np.abs(np.abs(result.grasps2world[pinch, 2, 0])) < 0.1)  # closing level, across the wall
-    assert np.all(radius[across] < 0.005)  # through the cup's axis
-    plain = detect(points, camera2world=camera2world, config=DetectorConfig().replace(completion={"shells": False}))
+    assert np.all(np.abs(result.grasps2world[pinch, 2, 0]) < 0.1)  # closing level, across the wall
+    plain = detect(points, camera2world=camera2world, config=thin.replace(completion={"shells": False}))
     plain_radius = np.hypot(plain.grasps2world[:, 0, 3], plain.grasps2world[:, 1, 3])
-    assert np.any((plain.widths < 0.015) & (plain_radius < 0.037))  # a far pad inside the hollow
+    assert np.any((plain.widths < 0.015) & (plain_radius < 0.037))  # a pad in the hollow
+    assert not np.any(np.abs(plain.widths - 0.080) < 0.001)  # and the far side guessed short of 80 mm

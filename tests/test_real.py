@@ -42,11 +42,13 @@ def test_real_capture_gives_grasps_on_the_object(name):
     centres = result.grasps2world[:, :3, 3]
     assert np.all(plane.height(centres) > 0.01)
     # on the object, not the table: both contacts more than 1 cm above the plane (the table's noise
-    # is below it), and the left pad's contact (where the sample was, a seen point) on the seen surface
+    # is below it), and the left pad's contact (where the sample was, a seen point) on the seen surface,
+    # or on a wall's outside guessed behind its seen inside (completion.shell_thickness, 3 mm)
     assert np.all(plane.height(result.contacts_world.reshape(-1, 3)) > 0.01)
     points_world = cloud.points_world[np.all(np.isfinite(cloud.points_world), axis=1)]
     standing = points_world[plane.height(points_world) > 0.01]
-    assert np.all(cKDTree(standing).query(result.contacts_world[:, 0])[0] < 0.002)
+    reach = np.where(result.guessed_contacts, result.config.completion.shell_thickness + 0.001, 0.002)
+    assert np.all(cKDTree(standing).query(result.contacts_world[:, 0])[0] < reach)
     box = object_box(name)
     if box is not None:
         assert np.all((centres >= box[0]) & (centres <= box[1])), "grasp centre outside the segmented object"

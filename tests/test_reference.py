@@ -350,7 +350,7 @@ def test_a_thin_wall_is_pinched_each_pad_on_its_own_face_by_the_kernel_and_the_o
     from normalgrasp.contacts import candidates_from_contacts, close_fingers
     from normalgrasp.sampling import SamplingParams
 
-    g, c = GripperGeometry(), ContactParams()
+    g, c = GripperGeometry(), ContactParams(min_contact_width=0.002)
     rng = np.random.default_rng(3)
     gap = gap_mm / 1000
     points, _ = parallel_faces(gap, half=0.012)
@@ -371,14 +371,13 @@ def test_a_thin_wall_is_pinched_each_pad_on_its_own_face_by_the_kernel_and_the_o
     assert_allclose(fast.scores, want["scores"], atol=1e-9)
     assert_allclose(fast.widths, gap, atol=0.0015)  # the wall's thickness, within the faces' noise
     assert np.all(fast.scores > 0.95)  # each pad on its own face, none on the other's
-    # the same wall with the sessions-1-17 rule (contacts 8 mm apart at least) is not a grasp
-    old = dataclasses.replace(c, min_contact_width=0.008)
-    assert not (close_fingers(points, normals, grid, samples, x, u, v, widths, g, old, 4)[0] == 0).any()
+    # with the default least width (8 mm) the same wall is not a grasp
+    assert not (close_fingers(points, normals, grid, samples, x, u, v, widths, g, ContactParams(), 4)[0] == 0).any()
 
 
 def test_contacts_closer_than_the_least_width_are_no_grasp():
-    g, c = GripperGeometry(), ContactParams()
-    points, sample = parallel_faces(0.0015)  # 1.5 mm: below min_contact_width (2 mm)
+    g, c = GripperGeometry(), ContactParams(min_contact_width=0.002)
+    points, sample = parallel_faces(0.0015)  # 1.5 mm: below min_contact_width (2 mm here)
     for close in (reference.close, close_one):
         assert close(points, points[sample], *np.eye(3), 0.06, g, c)[0] == 3
         wall, row = parallel_faces(0.0025)

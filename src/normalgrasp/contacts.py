@@ -35,9 +35,11 @@ STATUS = {
 @dataclass(frozen=True)
 class ContactParams:
     """contact_depth : points within this distance (m) of a pad's first contact count as touched.
-    min_contact_width : the contacts must be at least this far apart (m). Where they are less
-    than two ``contact_depth`` apart (a thin wall pinched), each pad touches the points of its
-    own half of the gap.
+    min_contact_width : the contacts must be at least this far apart (m): 8 mm, more than two
+    ``contact_depth``, so that nothing thinner is pinched across (a thin wall's pinch lost the
+    bowl's complete clouds in the benchmark: docs/method.md, departure 36). Set below two contact
+    depths, a wall that thin is pinched with each pad on the points of its own half of the gap,
+    and only where each pad's face is turned towards it (else a corner or an edge, status 6).
     min_contact_points : each pad must touch at least this many points.
     pregrasp_clearance : the opening before closing is the contact width plus twice this (m),
     capped by the gripper's maximum opening.
@@ -53,7 +55,7 @@ class ContactParams:
     :func:`candidates_from_contacts`); False scores them as if seen (sessions 1-4)."""
 
     contact_depth: float = 0.003
-    min_contact_width: float = 0.002
+    min_contact_width: float = 0.008
     min_contact_points: int = 3
     pregrasp_clearance: float = 0.01
     completed_clearance: float = 0.025
