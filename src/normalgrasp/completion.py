@@ -46,7 +46,8 @@ class CompletionParams:
     solid's outside faces away from its axis): guess the wall's outside ``shell_thickness``
     behind it, facing the other way, and stand no guessed side (``walls``) under the outline
     next to it. A cup's or a bowl's far wall, seen from inside, is then pinched across the wall
-    instead of across a phantom solid (docs/method.md, departure 36).
+    instead of across a phantom solid (docs/method.md, departure 36). Only where at least 5 % of
+    the object's seen points face its axis: fewer are noisy normals.
     shell_thickness : how thick (m) such a wall is guessed: the pads' contact depth (3 mm), so
     that the two faces' noisy points stay apart; a thinner real wall only moves the grasp's
     centre by half the difference, within the pads' room."""
@@ -148,6 +149,8 @@ def complete(points_world, normals_world, object_ids, plane, free_space: "FreeSp
         hollow = None  # the inside of a wall, seen: its outside lies just behind it
         if params.shells:
             inner = faces_axis(p, n, axis_world, up)
+            if inner.mean() < HOLLOW_SHARE:  # a few noisy normals, not a wall's inside
+                inner[:] = False
             hollow = p[inner]
             back, back_n = hollow - params.shell_thickness * n[inner], -n[inner]
             keep = hidden(back)
@@ -292,6 +295,8 @@ def _outline_normals(edge, outline: Outline, side):
 
 
 HOLLOW_REACH = 2  # cells: a seen wall's inside this near an outline cell stands no guessed side under it
+HOLLOW_SHARE = 0.05  # an object is seen from inside where this share of its seen points faces its axis:
+# about ten times what noisy normals give on real box captures (0.4-0.6 %; a cup seen from above 25 %)
 FACES_LEVEL = 0.7  # a surface faces its axis when it is steeper than 45 degrees (a top's noisy normals are not) ...
 FACES_COS = 0.5  # ... and its level part within 60 degrees of the direction to the axis
 
