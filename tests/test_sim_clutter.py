@@ -100,6 +100,20 @@ def test_removed_objects_and_those_that_settle_off_the_area():
     np.testing.assert_allclose(scene.object2world(1)[:3, 3], REMOVED_PARK, atol=1e-6)
 
 
+def test_an_object_flung_off_the_table_is_lost_not_sensed():
+    """A simulation glitch can fling an object metres away, above the floor: the round counts it
+    lost instead of aiming the camera at it (session 18: an empty view crashed a packed round)."""
+    from normalgrasp.sim.scene import TABLE_HALF
+
+    scene = boxes_at([(0.0, 0.0), (0.2, 0.0)])
+    scene.data.qpos[scene.qadrs[1]:scene.qadrs[1] + 3] = (-23.6, -49.3, 16.0)  # where it went, m
+    mujoco = pytest.importorskip("mujoco")
+    mujoco.mj_forward(scene.model, scene.data)
+    assert remove_fallen(scene) == []  # above the table's height: not fallen
+    assert remove_fallen(scene, area=2 * TABLE_HALF[0]) == ["box1"]
+    assert scene.present.tolist() == [True, False]
+
+
 def pile_assets():
     return [box_object(e, 0.2, f"box{j}") for j, e in enumerate(
         [(0.05, 0.05, 0.10), (0.04, 0.07, 0.05), (0.06, 0.06, 0.03), (0.03, 0.08, 0.04), (0.05, 0.09, 0.06)])]

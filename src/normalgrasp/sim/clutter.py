@@ -345,7 +345,7 @@ def clear_table(scene: Scene, rng: np.random.Generator, planner: str, config: De
                           neighbour_hit=outcome.neighbour_hit, touched=[scene.objs[j].name for j in outcome.touched],
                           score=None if np.isnan(score) else round(score, 4), band=grasps.bands[0],
                           grasp2world=np.round(grasps.grasps2world[0], 6).tolist())
-        record["lost"] = remove_fallen(scene)
+        record["lost"] = remove_fallen(scene, area=2 * TABLE_HALF[0])  # fell to the floor, or was flung off the table
         attempts.append(record)
         outcomes.append(record["success"] if len(grasps) else None)
         stop = round_end(outcomes, int(scene.present.sum()), objects, clutter)
