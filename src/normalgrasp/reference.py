@@ -191,26 +191,28 @@ def close(points_world, sample_world, closing, y_axis, approach, width, gripper,
     return status, s_left, s_right, left, right
 
 
-def score(left_normals_world, right_normals_world, closing_world) -> float:
-    """Thesis eq. 3.2-3.5: each point's similarity ``exp(-|n_p + n_g|^2 / 2)`` to its pad's
-    normal ``n_g`` (the left pad's +closing, the right pad's -closing), averaged over each pad's
-    points, then over the two pads."""
+def pad_similarities(left_normals_world, right_normals_world, closing_world) -> tuple:
+    """Thesis eq. 3.2-3.4 per pad: each point's similarity ``exp(-|n_p + n_g|^2 / 2)`` to its pad's
+    normal ``n_g`` (the left pad's +closing, the right pad's -closing), averaged over the pad's
+    points: ``(left, right)``."""
     closing = np.asarray(closing_world, dtype=float)
     left = np.exp(-0.5 * np.sum((np.asarray(left_normals_world) + closing) ** 2, axis=1)).mean()
     right = np.exp(-0.5 * np.sum((np.asarray(right_normals_world) - closing) ** 2, axis=1)).mean()
-    return float(0.5 * (left + right))
+    return float(left), float(right)
+
+
+def score(left_normals_world, right_normals_world, closing_world) -> float:
+    """Thesis eq. 3.5: the mean of the two pads' :func:`pad_similarities`."""
+    return 0.5 * sum(pad_similarities(left_normals_world, right_normals_world, closing_world))
 
 
 def facing(left_normals_world, right_normals_world, closing_world) -> bool:
     """Whether each pad's points are, on average, turned towards it by more than a face at 60
-    degrees from it: the mean similarity of :func:`score` above ``exp(-0.5)`` on both pads. Contacts
-    closer than two contact depths pinch a wall only then (not a corner or an edge)."""
+    degrees from it: both :func:`pad_similarities` above ``exp(-0.5)``. Contacts closer than two
+    contact depths pinch a wall only then (not a corner or an edge)."""
     from .kernels.closing import FACING
 
-    closing = np.asarray(closing_world, dtype=float)
-    left = np.exp(-0.5 * np.sum((np.asarray(left_normals_world) + closing) ** 2, axis=1)).mean()
-    right = np.exp(-0.5 * np.sum((np.asarray(right_normals_world) - closing) ** 2, axis=1)).mean()
-    return bool(left > FACING and right > FACING)
+    return min(pad_similarities(left_normals_world, right_normals_world, closing_world)) > FACING
 
 
 def pose(centre_world, closing_world, approach_world) -> np.ndarray:
